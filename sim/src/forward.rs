@@ -1,0 +1,32 @@
+//! One forward pass (MuJoCo's mj_forward): kinematics, smooth dynamics, collision, constraint
+//! rows and the constrained acceleration.
+
+use crate::data::Data;
+use crate::{collision, constraint, dynamics, fluid, kinematics, model::Model};
+
+/// Everything derived from (qpos, qvel, ctrl): poses, M, forces, contacts, qacc.
+pub fn forward(m: &Model, d: &mut Data) {
+    kinematics::positions(m, d);
+    kinematics::velocities(m, d);
+    dynamics::mass_matrix(m, d);
+    dynamics::bias_forces(m, d);
+    dynamics::passive_forces(m, d);
+    if m.opt.density > 0.0 || m.opt.viscosity > 0.0 {
+        fluid::add_fluid_forces(m, d);
+    }
+    dynamics::actuation(m, d);
+    let nv = m.nv;
+    d.qld.copy_from_slice(&d.qm);
+    let ok = dynamics::cholesky(&mut d.qld, nv);
+    for k in 0..nv {
+        d.qacc_smooth[k] = d.qfrc_applied[k] + d.qfrc_actuator[k] + d.qfrc_passive[k] - d.qfrc_bias[k];
+    }
+    if ok {
+        dynamics::cholesky_solve(&d.qld, nv, &mut d.qacc_smooth);
+    } else {
+        d.qacc_smooth.iter_mut().for_each(|x| *x = f64::NAN);
+    }
+    collision::detect(m, d);
+    constraint::make_rows(m, d);
+    constraint::solve(m, d);
+}
