@@ -1,1 +1,80 @@
+//! `robots`: the MuJoCo locomotion tasks as Gymnasium defines them, on the `sim` crate.
+//!
+//! Each task file reads like Gymnasium's env file: observation layout, reward terms, health
+//! checks, reset noise and the keyword parameters with their defaults per version. [`make`]
+//! builds an env from its id and keyword parameters; the robots' URDFs and sidecars are compiled
+//! into the binary, so nothing is read from disk unless a custom `xml_file` is given.
 
+pub mod env;
+pub mod hopper;
+pub mod kwargs;
+pub mod mujoco_env;
+pub mod trace;
+
+pub use env::{BoxSpace, Env, EnvError, Info, Step};
+
+use std::sync::Arc;
+
+/// Gymnasium's env versions we implement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Version {
+    V4,
+    V5,
+}
+
+impl Version {
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Version::V4 => "v4",
+            Version::V5 => "v5",
+        }
+    }
+}
+
+/// The registered ids, in the order `rl envs` lists them.
+pub const ENV_IDS: &[&str] = &["Hopper-v4", "Hopper-v5"];
+
+/// Build an env from its id and keyword parameters (a JSON object, as `gymnasium.make` kwargs).
+pub fn make(id: &str, kwargs: &serde_json::Map<String, serde_json::Value>) -> Result<Box<dyn Env>, EnvError> {
+    Ok(match id {
+        "Hopper-v4" => Box::new(hopper::Hopper::new(Version::V4, kwargs)?),
+        "Hopper-v5" => Box::new(hopper::Hopper::new(Version::V5, kwargs)?),
+        _ => return Err(EnvError::UnknownEnv(id.into())),
+    })
+}
+
+/// Build an env with default parameters.
+pub fn make_default(id: &str) -> Result<Box<dyn Env>, EnvError> {
+    make(id, &serde_json::Map::new())
+}
+
+/// The robot assets compiled into the binary: (name, URDF, sidecar).
+const ASSETS: &[(&str, &str, &str)] = &[(
+    "hopper",
+    include_str!("../../assets/urdf/hopper.urdf"),
+    include_str!("../../assets/urdf/hopper.toml"),
+)];
+
+/// Load a robot's model: the built-in asset, or a URDF file (with its `.toml` sidecar beside it)
+/// when `xml_file` names one. Gymnasium's default MJCF file name selects the built-in asset.
+pub fn load_model(env_id: &str, robot: &str, xml_file: Option<&str>) -> Result<Arc<sim::Model>, EnvError> {
+    match xml_file {
+        Some(path) if path.ends_with(".urdf") => Ok(Arc::new(sim::Model::from_urdf_file(path)?)),
+        Some(path) if path != format!("{robot}.xml") => Err(EnvError::Kwarg {
+            env: env_id.into(),
+            key: "xml_file".into(),
+            msg: format!("'{path}': MJCF files are not read; give a .urdf with its .toml sidecar beside it"),
+        }),
+        _ => {
+            let (_, urdf, side) = ASSETS.iter().find(|(n, _, _)| *n == robot).expect("built-in robot asset");
+            Ok(Arc::new(sim::Model::from_urdf_str(urdf, side, &format!("assets/urdf/{robot}.urdf"))?))
+        }
+    }
+}
+
+/// The action space of a model: its actuators' ctrlrange (unbounded where not ctrllimited).
+pub fn actuator_space(m: &sim::Model) -> BoxSpace {
+    let low = m.actuators.iter().map(|a| if a.ctrllimited { a.ctrlrange[0] } else { f64::NEG_INFINITY }).collect();
+    let high = m.actuators.iter().map(|a| if a.ctrllimited { a.ctrlrange[1] } else { f64::INFINITY }).collect();
+    BoxSpace { low, high }
+}

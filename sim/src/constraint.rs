@@ -226,6 +226,10 @@ pub fn solve(m: &Model, d: &mut Data) {
             mp[i] = v;
         }
         let pmp: f64 = (0..nv).map(|k| p[k] * mp[k]).sum();
+        if !(pmp > 0.0) {
+            // Zero gradient: x is already the minimiser.
+            break;
+        }
         let c0: f64 = (0..nv).map(|k| dx[k] * mp[k]).sum();
         for i in 0..nefc {
             let mut v = 0.0;

@@ -1,0 +1,42 @@
+//! Small helpers shared by the subcommands.
+
+use anyhow::{anyhow, Context, Result};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::io::Write;
+use std::path::Path;
+
+pub fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+/// Uniform action in the space (bounded spaces only; unbounded coordinates get U(-1, 1)).
+pub fn uniform_action(rng: &mut impl Rng, space: &robots::BoxSpace) -> Vec<f64> {
+    space
+        .low
+        .iter()
+        .zip(&space.high)
+        .map(|(&lo, &hi)| if lo.is_finite() && hi.is_finite() && hi > lo { rng.random_range(lo..hi) } else { rng.random_range(-1.0..1.0) })
+        .collect()
+}
+
+pub fn parse_kwargs(s: &str) -> Result<serde_json::Map<String, serde_json::Value>> {
+    match serde_json::from_str::<serde_json::Value>(s).context("not valid JSON")? {
+        serde_json::Value::Object(m) => Ok(m),
+        v => Err(anyhow!("expected a JSON object, got {v}")),
+    }
+}
+
+/// Write a file atomically: to a temporary file beside it, then rename over the target.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().ok_or_else(|| anyhow!("{}: not a file path", path.display()))?;
+    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    {
+        let mut f = std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))?;
+    Ok(())
+}

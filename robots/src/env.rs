@@ -1,0 +1,109 @@
+//! The Gymnasium-style env API shared by every task.
+
+use std::collections::BTreeMap;
+
+/// A box of per-coordinate bounds (Gymnasium's `Box` space).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoxSpace {
+    pub low: Vec<f64>,
+    pub high: Vec<f64>,
+}
+
+impl BoxSpace {
+    pub fn unbounded(n: usize) -> Self {
+        BoxSpace { low: vec![f64::NEG_INFINITY; n], high: vec![f64::INFINITY; n] }
+    }
+    pub fn dim(&self) -> usize {
+        self.low.len()
+    }
+}
+
+/// Extra per-step values (Gymnasium's `info` dict): named numbers and the instability flag.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Info {
+    pub values: BTreeMap<&'static str, f64>,
+    /// Set when the simulation became unstable (non-finite or unphysically large state): the
+    /// episode is terminated and the state rolled back to the last finite one.
+    pub unstable: bool,
+}
+
+impl Info {
+    pub fn get(&self, key: &str) -> Option<f64> {
+        self.values.get(key).copied()
+    }
+    pub fn set(&mut self, key: &'static str, v: f64) {
+        self.values.insert(key, v);
+    }
+}
+
+/// The result of one env step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub obs: Vec<f64>,
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub info: Info,
+}
+
+/// What went wrong in an env call or construction.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error("unknown env id '{0}' (see `rl envs`)")]
+    UnknownEnv(String),
+    #[error("{env}: keyword parameter '{key}': {msg}")]
+    Kwarg { env: String, key: String, msg: String },
+    #[error("action has {got} elements, the action space has {want}")]
+    ActionLength { got: usize, want: usize },
+    #[error("action element {index} is {value} (not a finite number)")]
+    ActionNotFinite { index: usize, value: f64 },
+    #[error(transparent)]
+    Sim(#[from] sim::SimError),
+}
+
+/// A Gymnasium-compatible environment (the unwrapped env plus the TimeLimit wrapper).
+pub trait Env: Send {
+    /// Registered id, e.g. `Hopper-v4`.
+    fn id(&self) -> &str;
+    fn model(&self) -> &sim::Model;
+    fn data(&self) -> &sim::Data;
+    fn observation_space(&self) -> BoxSpace;
+    fn action_space(&self) -> BoxSpace;
+    fn obs_dim(&self) -> usize {
+        self.observation_space().dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.action_space().dim()
+    }
+    /// Control timestep (timestep * frame_skip).
+    fn dt(&self) -> f64;
+    /// TimeLimit's episode length.
+    fn max_episode_steps(&self) -> usize {
+        1000
+    }
+    /// Start a new episode; `seed` reseeds the reset-noise generator.
+    fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info);
+    /// Apply `action` for one control step.
+    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError>;
+    /// Observation of the current state.
+    fn obs(&self) -> Vec<f64>;
+    /// (qpos, qvel) in MuJoCo's convention.
+    fn state(&self) -> (Vec<f64>, Vec<f64>) {
+        (self.data().qpos.clone(), self.data().qvel.clone())
+    }
+    /// Set (qpos, qvel) as the unwrapped Gymnasium env's `set_state` does (the step counter is kept).
+    fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError>;
+    /// Steps taken in the current episode.
+    fn elapsed_steps(&self) -> usize;
+}
+
+/// Check an action's length and finiteness.
+pub fn check_action(action: &[f64], want: usize) -> Result<(), EnvError> {
+    if action.len() != want {
+        return Err(EnvError::ActionLength { got: action.len(), want });
+    }
+    if let Some((index, &value)) = action.iter().enumerate().find(|(_, a)| !a.is_finite()) {
+        return Err(EnvError::ActionNotFinite { index, value });
+    }
+    Ok(())
+}

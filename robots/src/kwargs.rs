@@ -1,0 +1,86 @@
+//! Keyword parameters of `gymnasium.make(id, **kwargs)`, given as a JSON object. Each task reads
+//! its own keys; a key it does not know, or a value of the wrong type, is an error naming both.
+
+use crate::env::EnvError;
+use serde_json::{Map, Value};
+use std::collections::BTreeSet;
+
+/// A JSON object of keyword parameters being consumed by one env constructor.
+pub struct Kwargs<'a> {
+    env: &'a str,
+    map: &'a Map<String, Value>,
+    used: BTreeSet<String>,
+}
+
+fn number(v: &Value) -> Option<f64> {
+    match v {
+        Value::Number(n) => n.as_f64(),
+        // JSON has no infinities: accept Python's spellings as strings.
+        Value::String(s) => match s.as_str() {
+            "inf" | "Infinity" | "+inf" => Some(f64::INFINITY),
+            "-inf" | "-Infinity" => Some(f64::NEG_INFINITY),
+            _ => None,
+        },
+        _ => None,
+    }
+}
+
+impl<'a> Kwargs<'a> {
+    pub fn new(env: &'a str, map: &'a Map<String, Value>) -> Self {
+        Kwargs { env, map, used: BTreeSet::new() }
+    }
+    fn err(&self, key: &str, msg: impl Into<String>) -> EnvError {
+        EnvError::Kwarg { env: self.env.into(), key: key.into(), msg: msg.into() }
+    }
+    pub fn f64(&mut self, key: &str, default: f64) -> Result<f64, EnvError> {
+        self.used.insert(key.into());
+        match self.map.get(key) {
+            None => Ok(default),
+            Some(v) => number(v).ok_or_else(|| self.err(key, format!("expected a number, got {v}"))),
+        }
+    }
+    pub fn usize(&mut self, key: &str, default: usize) -> Result<usize, EnvError> {
+        self.used.insert(key.into());
+        match self.map.get(key) {
+            None => Ok(default),
+            Some(v) => v.as_u64().filter(|&n| n > 0).map(|n| n as usize).ok_or_else(|| self.err(key, format!("expected a positive integer, got {v}"))),
+        }
+    }
+    pub fn bool(&mut self, key: &str, default: bool) -> Result<bool, EnvError> {
+        self.used.insert(key.into());
+        match self.map.get(key) {
+            None => Ok(default),
+            Some(v) => v.as_bool().ok_or_else(|| self.err(key, format!("expected true or false, got {v}"))),
+        }
+    }
+    pub fn range(&mut self, key: &str, default: (f64, f64)) -> Result<(f64, f64), EnvError> {
+        self.used.insert(key.into());
+        match self.map.get(key) {
+            None => Ok(default),
+            Some(Value::Array(a)) if a.len() == 2 => match (number(&a[0]), number(&a[1])) {
+                (Some(lo), Some(hi)) => Ok((lo, hi)),
+                _ => Err(self.err(key, format!("expected two numbers, got {}", Value::Array(a.clone())))),
+            },
+            Some(v) => Err(self.err(key, format!("expected [low, high], got {v}"))),
+        }
+    }
+    pub fn string(&mut self, key: &str) -> Result<Option<String>, EnvError> {
+        self.used.insert(key.into());
+        match self.map.get(key) {
+            None => Ok(None),
+            Some(Value::String(s)) => Ok(Some(s.clone())),
+            Some(v) => Err(self.err(key, format!("expected a string, got {v}"))),
+        }
+    }
+    /// Accept a key whose value has no effect here (e.g. rendering options).
+    pub fn ignore(&mut self, key: &str) {
+        self.used.insert(key.into());
+    }
+    /// Fail on any key not read.
+    pub fn finish(self) -> Result<(), EnvError> {
+        if let Some(k) = self.map.keys().find(|k| !self.used.contains(*k)) {
+            return Err(self.err(k, "not a keyword parameter of this env"));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,111 @@
+//! What every MuJoCo task shares (Gymnasium's `MujocoEnv` plus `TimeLimit`): a model and its
+//! state, `frame_skip` physics steps per action, state setting, uniform reset noise from a seeded
+//! generator, the episode step counter, and the instability guard.
+
+use crate::env::{check_action, EnvError};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sim::{Data, Model};
+use std::sync::Arc;
+
+/// A state coordinate beyond these magnitudes means the integration blew up (no robot here
+/// moves a kilometre or spins at 10^5 rad/s); MuJoCo itself gives up at 1e10.
+pub const MAX_ABS_QPOS: f64 = 1e6;
+pub const MAX_ABS_QVEL: f64 = 1e5;
+
+/// Model, state and bookkeeping of one task instance.
+pub struct MujocoEnv {
+    pub model: Arc<Model>,
+    pub data: Data,
+    pub frame_skip: usize,
+    /// Gymnasium's `init_qpos` / `init_qvel`: the model's reference state.
+    pub init_qpos: Vec<f64>,
+    pub init_qvel: Vec<f64>,
+    pub max_episode_steps: usize,
+    rng: ChaCha8Rng,
+    elapsed: usize,
+    saved_qpos: Vec<f64>,
+    saved_qvel: Vec<f64>,
+}
+
+impl MujocoEnv {
+    pub fn new(model: Arc<Model>, frame_skip: usize) -> Self {
+        let mut data = Data::new(&model);
+        sim::forward(&model, &mut data);
+        MujocoEnv {
+            init_qpos: model.qpos0.clone(),
+            init_qvel: vec![0.0; model.nv],
+            saved_qpos: model.qpos0.clone(),
+            saved_qvel: vec![0.0; model.nv],
+            model,
+            data,
+            frame_skip,
+            max_episode_steps: 1000,
+            rng: ChaCha8Rng::from_os_rng(),
+            elapsed: 0,
+        }
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.model.opt.timestep * self.frame_skip as f64
+    }
+
+    /// Reseed (when given) and restart the episode counter.
+    pub fn begin_reset(&mut self, seed: Option<u64>) {
+        if let Some(s) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(s);
+        }
+        self.elapsed = 0;
+    }
+
+    /// `n` samples of U[low, high).
+    pub fn uniform(&mut self, low: f64, high: f64, n: usize) -> Vec<f64> {
+        (0..n).map(|_| if high > low { self.rng.random_range(low..high) } else { low }).collect()
+    }
+
+    /// Standard normal samples (for tasks whose velocity noise is Gaussian).
+    pub fn normal(&mut self, scale: f64, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|_| {
+                // Box-Muller: two uniforms in (0, 1].
+                let u1: f64 = 1.0 - self.rng.random::<f64>();
+                let u2: f64 = self.rng.random::<f64>();
+                scale * (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+            })
+            .collect()
+    }
+
+    pub fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError> {
+        sim::set_state(&self.model, &mut self.data, qpos, qvel)?;
+        Ok(())
+    }
+
+    /// Write the action into ctrl and run `frame_skip` physics steps. Returns false (with the
+    /// state rolled back to before the call) if the simulation became unstable.
+    pub fn do_simulation(&mut self, action: &[f64]) -> Result<bool, EnvError> {
+        check_action(action, self.model.nu())?;
+        self.saved_qpos.copy_from_slice(&self.data.qpos);
+        self.saved_qvel.copy_from_slice(&self.data.qvel);
+        self.data.ctrl.copy_from_slice(action);
+        for _ in 0..self.frame_skip {
+            sim::step(&self.model, &mut self.data);
+        }
+        self.elapsed += 1;
+        let stable = self.data.qpos.iter().all(|x| x.is_finite() && x.abs() < MAX_ABS_QPOS)
+            && self.data.qvel.iter().all(|x| x.is_finite() && x.abs() < MAX_ABS_QVEL);
+        if !stable {
+            let (q, v) = (self.saved_qpos.clone(), self.saved_qvel.clone());
+            sim::set_state(&self.model, &mut self.data, &q, &v)?;
+        }
+        Ok(stable)
+    }
+
+    pub fn elapsed(&self) -> usize {
+        self.elapsed
+    }
+
+    /// TimeLimit's truncation flag after a step.
+    pub fn truncated(&self) -> bool {
+        self.elapsed >= self.max_episode_steps
+    }
+}
