@@ -87,6 +87,11 @@ pub trait Env: Send {
     fn step(&mut self, action: &[f64]) -> Result<Step, EnvError>;
     /// Observation of the current state.
     fn obs(&self) -> Vec<f64>;
+    /// Reward, termination and info of a step that went from `prev_qpos` to the current state
+    /// under `action` (the reward and health terms of Gymnasium's `step`, as functions of state).
+    fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info);
+    /// TimeLimit's truncation flag for the current step count.
+    fn truncated(&self) -> bool;
     /// (qpos, qvel) in MuJoCo's convention.
     fn state(&self) -> (Vec<f64>, Vec<f64>) {
         (self.data().qpos.clone(), self.data().qvel.clone())

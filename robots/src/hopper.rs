@@ -164,16 +164,19 @@ impl Env for Hopper {
     }
 
     fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
-        let x_before = self.base.data.qpos[0];
+        let prev_qpos = self.base.data.qpos.clone();
         let stable = self.base.do_simulation(action)?;
-        let x_after = self.base.data.qpos[0];
-        let x_velocity = (x_after - x_before) / self.base.dt();
+        Ok(crate::finish_step(self, &prev_qpos, action, stable))
+    }
+
+    fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {
+        let x_velocity = (self.base.data.qpos[0] - prev_qpos[0]) / self.base.dt();
         let forward_reward = self.p.forward_reward_weight * x_velocity;
         let healthy_reward = self.healthy_reward();
         let ctrl_cost = self.p.ctrl_cost_weight * action.iter().map(|a| a * a).sum::<f64>();
         let reward = forward_reward + healthy_reward - ctrl_cost;
-        let terminated = (!self.is_healthy() && self.p.terminate_when_unhealthy) || !stable;
-        let mut info = Info { unstable: !stable, ..Default::default() };
+        let terminated = !self.is_healthy() && self.p.terminate_when_unhealthy;
+        let mut info = Info::default();
         self.state_info(&mut info);
         info.set("x_velocity", x_velocity);
         if self.version == Version::V5 {
@@ -181,7 +184,11 @@ impl Env for Hopper {
             info.set("reward_ctrl", -ctrl_cost);
             info.set("reward_survive", healthy_reward);
         }
-        Ok(Step { obs: self.obs(), reward: if stable { reward } else { 0.0 }, terminated, truncated: self.base.truncated(), info })
+        (reward, terminated, info)
+    }
+
+    fn truncated(&self) -> bool {
+        self.base.truncated()
     }
 
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError> {

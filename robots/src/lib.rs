@@ -78,3 +78,18 @@ pub fn actuator_space(m: &sim::Model) -> BoxSpace {
     let high = m.actuators.iter().map(|a| if a.ctrllimited { a.ctrlrange[1] } else { f64::INFINITY }).collect();
     BoxSpace { low, high }
 }
+
+/// The common tail of every task's `step`: evaluate the new state, or, if the simulation became
+/// unstable (state rolled back by [`mujoco_env::MujocoEnv::do_simulation`]), end the episode with
+/// zero reward and `info.unstable` set.
+pub fn finish_step(env: &dyn Env, prev_qpos: &[f64], action: &[f64], stable: bool) -> Step {
+    let (reward, terminated, mut info) = env.evaluate(prev_qpos, action);
+    info.unstable = !stable;
+    Step {
+        obs: env.obs(),
+        reward: if stable { reward } else { 0.0 },
+        terminated: terminated || !stable,
+        truncated: env.truncated(),
+        info,
+    }
+}

@@ -1,0 +1,104 @@
+//! The `rl` binary's contracts: envs, describe --json, replay (output format and errors naming
+//! file and line), bench sim --json.
+
+use std::process::Command;
+
+fn rl(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_rl")).args(args).output().expect("rl runs")
+}
+
+fn data(name: &str) -> String {
+    format!("{}/../tests/data/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("rl-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+#[test]
+fn envs_lists_ids_with_dims() {
+    let o = rl(&["envs", "--json"]);
+    assert!(o.status.success());
+    let lines: Vec<serde_json::Value> = String::from_utf8(o.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let hopper = lines.iter().find(|v| v["id"] == "Hopper-v4").expect("Hopper-v4 listed");
+    assert_eq!(hopper["obs_dim"], 11);
+    assert_eq!(hopper["action_dim"], 3);
+}
+
+#[test]
+fn describe_json_has_the_contract_fields() {
+    let o = rl(&["describe", "--env", "Hopper-v5", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["timestep"], 0.002);
+    assert_eq!(v["frame_skip"], 4);
+    assert_eq!(v["obs_dim"], 11);
+    assert_eq!(v["action_dim"], 3);
+    let joints = v["joints"].as_array().unwrap();
+    let names: Vec<&str> = joints.iter().map(|j| j["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["rootx", "rootz", "rooty", "thigh_joint", "leg_joint", "foot_joint"]);
+    assert_eq!(joints[0]["type"], "slide");
+    assert!(joints[0]["range"].is_null());
+    assert_eq!(joints[3]["armature"], 1.0);
+    let bodies = v["bodies"].as_array().unwrap();
+    let torso = bodies.iter().find(|b| b["name"] == "torso").unwrap();
+    assert!(torso["inertia"].as_array().unwrap().len() == 3 && torso["com"].as_array().unwrap().len() == 3);
+    assert_eq!(v["actuators"][0]["gear"], 200.0);
+    assert_eq!(v["actuators"][0]["joint"], "thigh_joint");
+    assert_eq!(v["actuators"][0]["ctrlrange"], serde_json::json!([-1.0, 1.0]));
+}
+
+#[test]
+fn replay_writes_one_line_per_trace_line() {
+    let trace = data("Hopper-v4.trace.jsonl");
+    let n_in = std::fs::read_to_string(&trace).unwrap().lines().count();
+    for mode in ["onestep", "rollout"] {
+        let out = tmp(&format!("replay-{mode}.jsonl"));
+        let o = rl(&["replay", "--trace", &trace, "--mode", mode, "--out", out.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = std::fs::read_to_string(&out).unwrap();
+        let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(lines.len(), n_in);
+        assert_eq!(lines[0]["format"], "replay/1");
+        assert_eq!(lines[0]["mode"], mode);
+        assert_eq!(lines[0]["env"], "Hopper-v4");
+        for k in ["next_qpos", "next_qvel", "next_obs", "reward", "terminated"] {
+            assert!(!lines[1][k].is_null(), "missing {k}");
+        }
+    }
+}
+
+#[test]
+fn replay_errors_name_the_file_and_line() {
+    let good = std::fs::read_to_string(data("Hopper-v4.trace.jsonl")).unwrap();
+    let lines: Vec<&str> = good.lines().collect();
+    let cases: Vec<(&str, String, &str)> = vec![
+        ("malformed", format!("{}\n{}\n{{not json\n", lines[0], lines[1]), ":3:"),
+        ("short", format!("{}\n{}\n", lines[0], lines[1].replacen("\"qpos\": [", "\"qpos\": [1.0, ", 1)), ":2:"),
+        ("nan", format!("{}\n{}\n", lines[0], lines[1].replacen("\"qvel\": [", "\"qvel\": [NaN, ", 1)), ":2:"),
+        ("unknown-env", format!("{}\n", lines[0].replace("Hopper-v4", "Hopper-v99")), ":1:"),
+    ];
+    for (name, text, want) in cases {
+        let path = tmp(&format!("{name}.jsonl"));
+        std::fs::write(&path, text).unwrap();
+        let out = tmp(&format!("{name}.out"));
+        let o = rl(&["replay", "--trace", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        assert!(!o.status.success(), "{name}: should fail");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(&format!("{}{want}", path.display())), "{name}: error does not name file and line: {err}");
+        assert!(!out.exists(), "{name}: no partial output");
+    }
+}
+
+#[test]
+fn bench_sim_prints_one_json_line() {
+    let o = rl(&["bench", "sim", "--env", "Hopper-v4", "--steps", "2000", "--json"]);
+    assert!(o.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["env"], "Hopper-v4");
+    assert!(v["env_steps_per_s"].as_f64().unwrap() > 0.0);
+    let o = rl(&["bench", "sim", "--env", "Nope-v0", "--json"]);
+    assert!(!o.status.success());
+}
