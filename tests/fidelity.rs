@@ -14,7 +14,7 @@ fn traces() -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
         .unwrap()
         .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
-        .filter(|n| n.ends_with(".trace.jsonl"))
+        .filter(|n| n.ends_with(".trace.jsonl") || n.ends_with(".trace.jsonl.gz"))
         .collect();
     v.sort();
     assert!(!v.is_empty());

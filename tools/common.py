@@ -5,6 +5,12 @@ import numpy as np
 
 # Env id -> the name of our URDF/sidecar pair in assets/urdf.
 ROBOT_FILES = {
+    "Swimmer-v4": "swimmer", "Swimmer-v5": "swimmer",
+    "Walker2d-v4": "walker2d", "Walker2d-v5": "walker2d_v5",
+    "HalfCheetah-v4": "half_cheetah", "HalfCheetah-v5": "half_cheetah",
+    "Ant-v4": "ant", "Ant-v5": "ant",
+    "Humanoid-v4": "humanoid", "Humanoid-v5": "humanoid",
+    "InvertedPendulum-v4": "inverted_pendulum", "InvertedPendulum-v5": "inverted_pendulum",
     "Hopper-v4": "hopper",
     "Hopper-v5": "hopper",
 }

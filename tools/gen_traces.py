@@ -1,6 +1,7 @@
 """Generate real-MuJoCo reference traces (format mujoco-trace/1, JSON Lines) for our fidelity tests.
 
-Usage: python tools/gen_traces.py Hopper-v4 [--episodes 10] [--steps 50] [--seed 0] [--out FILE]
+Usage: python tools/gen_traces.py Hopper-v4 [--episodes 10] [--steps 55] [--seed 0] [--out FILE]
+(default output tests/data/<env>.trace.jsonl.gz; a name ending in .gz is gzipped)
 
 Line 1 is a header; each further line is one env step from a given state: the generator calls the
 unwrapped env's set_state(qpos, qvel) right before step(action), so every line stands alone. Episodes
@@ -11,6 +12,7 @@ Beside the contract's fields each line records `nefc` (MuJoCo's active constrain
 and `next_nefc` (at the next state), so tests can pick constraint-free lines.
 """
 import argparse
+import gzip
 import json
 import os
 
@@ -44,8 +46,9 @@ def main():
     m = u.model
     rng = np.random.default_rng(a.seed)
     low, high = env.action_space.low.astype(float), env.action_space.high.astype(float)
-    out = a.out or os.path.join(os.path.dirname(__file__), "..", "tests", "data", f"{a.env_id}.trace.jsonl")
-    with open(out, "w") as f:
+    out = a.out or os.path.join(os.path.dirname(__file__), "..", "tests", "data", f"{a.env_id}.trace.jsonl.gz")
+    opener = gzip.open if out.endswith(".gz") else open
+    with opener(out, "wt") as f:
         header = {"format": "mujoco-trace/1", "env": a.env_id, "kwargs": kwargs, "nq": int(m.nq),
                   "nv": int(m.nv), "nu": int(m.nu), "obs_dim": int(env.observation_space.shape[0]),
                   "dt": float(u.dt), **versions(), "seed": a.seed,

@@ -11,6 +11,13 @@ fn data(name: &str) -> String {
     format!("{}/../tests/data/{name}", env!("CARGO_MANIFEST_DIR"))
 }
 
+fn trace_text() -> String {
+    use std::io::Read;
+    let mut s = String::new();
+    flate2::read::GzDecoder::new(std::fs::File::open(data("Hopper-v4.trace.jsonl.gz")).unwrap()).read_to_string(&mut s).unwrap();
+    s
+}
+
 fn tmp(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("rl-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -52,8 +59,8 @@ fn describe_json_has_the_contract_fields() {
 
 #[test]
 fn replay_writes_one_line_per_trace_line() {
-    let trace = data("Hopper-v4.trace.jsonl");
-    let n_in = std::fs::read_to_string(&trace).unwrap().lines().count();
+    let trace = data("Hopper-v4.trace.jsonl.gz");
+    let n_in = trace_text().lines().count();
     for mode in ["onestep", "rollout"] {
         let out = tmp(&format!("replay-{mode}.jsonl"));
         let o = rl(&["replay", "--trace", &trace, "--mode", mode, "--out", out.to_str().unwrap()]);
@@ -72,7 +79,7 @@ fn replay_writes_one_line_per_trace_line() {
 
 #[test]
 fn replay_errors_name_the_file_and_line() {
-    let good = std::fs::read_to_string(data("Hopper-v4.trace.jsonl")).unwrap();
+    let good = trace_text();
     let lines: Vec<&str> = good.lines().collect();
     let cases: Vec<(&str, String, &str)> = vec![
         ("malformed", format!("{}\n{}\n{{not json\n", lines[0], lines[1]), ":3:"),

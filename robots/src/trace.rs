@@ -136,8 +136,17 @@ impl Trace {
         Ok((Trace { file: file.into(), header: TraceHeader { env: env_id, kwargs, raw }, lines }, env))
     }
 
+    /// Read a trace file; a name ending in `.gz` is gunzipped.
     pub fn read(path: &str) -> Result<(Trace, Box<dyn Env>), TraceError> {
-        let text = std::fs::read_to_string(path).map_err(|e| TraceError { file: path.into(), line: 0, msg: e.to_string() })?;
+        let io = |e: std::io::Error| TraceError { file: path.into(), line: 0, msg: e.to_string() };
+        let text = if path.ends_with(".gz") {
+            use std::io::Read;
+            let mut s = String::new();
+            flate2::read::GzDecoder::new(std::fs::File::open(path).map_err(io)?).read_to_string(&mut s).map_err(io)?;
+            s
+        } else {
+            std::fs::read_to_string(path).map_err(io)?
+        };
         Self::parse(path, &text)
     }
 }

@@ -16,6 +16,7 @@
 pub mod collision;
 pub mod constraint;
 pub mod data;
+pub mod derived;
 pub mod dynamics;
 pub mod fluid;
 pub mod forward;
