@@ -9,7 +9,8 @@ cycle through action kinds (random, smooth random, passive zeros, out-of-bounds 
 states (Gymnasium's reset, or the reset state lifted into the air so the first steps are contact
 free). Episodes run on after `terminated` (the flag is recorded) to cover fallen states too.
 Beside the contract's fields each line records `nefc` (MuJoCo's active constraint rows at the state)
-and `next_nefc` (at the next state), so tests can pick constraint-free lines.
+and `next_nefc` (at the next state), so tests can pick constraint-free lines, and `qfrc_passive`
+(MuJoCo's passive forces at the state: springs, damping, fluid).
 """
 import argparse
 import gzip
@@ -25,10 +26,11 @@ KINDS = ["random", "smooth", "passive", "random_oob"]
 
 
 def constraint_rows(m, qpos, qvel):
+    """(nefc, ncon, qfrc_passive) of MuJoCo's forward pass at a state."""
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:] = qpos, qvel
     mujoco.mj_forward(m, d)
-    return int(d.nefc), int(d.ncon)
+    return int(d.nefc), int(d.ncon), d.qfrc_passive.copy()
 
 
 def main():
@@ -72,15 +74,16 @@ def main():
                     act = rng.uniform(1.5 * low, 1.5 * high)
                 else:
                     act = rng.uniform(low, high)
-                nefc, ncon = constraint_rows(m, qpos, qvel)
+                nefc, ncon, qfrc_passive = constraint_rows(m, qpos, qvel)
                 u.set_state(qpos, qvel)
                 obs, reward, terminated, truncated, info = u.step(act)
                 nq, nv = u.data.qpos.copy(), u.data.qvel.copy()
-                next_nefc, _ = constraint_rows(m, nq, nv)
+                next_nefc, _, _ = constraint_rows(m, nq, nv)
                 line = {"episode": ep, "t": t, "qpos": floats(qpos), "qvel": floats(qvel),
                         "action": floats(act), "reward": float(reward), "terminated": bool(terminated),
                         "next_qpos": floats(nq), "next_qvel": floats(nv), "next_obs": floats(obs),
-                        "ncon": ncon, "nefc": nefc, "next_nefc": next_nefc, "kind": kind}
+                        "ncon": ncon, "nefc": nefc, "next_nefc": next_nefc, "kind": kind,
+                        "qfrc_passive": floats(qfrc_passive)}
                 f.write(json.dumps(line) + "\n")
                 qpos, qvel = nq, nv
 

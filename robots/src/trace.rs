@@ -51,6 +51,8 @@ pub struct TraceLine {
     pub ncon: Option<u64>,
     pub nefc: Option<u64>,
     pub next_nefc: Option<u64>,
+    /// MuJoCo's qfrc_passive at the state, when the generator recorded it.
+    pub qfrc_passive: Option<Vec<f64>>,
 }
 
 /// A parsed trace.
@@ -131,6 +133,7 @@ impl Trace {
                 ncon: o.get("ncon").and_then(Value::as_u64),
                 nefc: o.get("nefc").and_then(Value::as_u64),
                 next_nefc: o.get("next_nefc").and_then(Value::as_u64),
+                qfrc_passive: if o.contains_key("qfrc_passive") { Some(vecf("qfrc_passive", nv)?) } else { None },
             });
         }
         Ok((Trace { file: file.into(), header: TraceHeader { env: env_id, kwargs, raw }, lines }, env))
