@@ -37,6 +37,21 @@ fn observation_and_reward_are_mujocos_functions_of_state() {
 }
 
 #[test]
+fn passive_forces_are_mujocos() {
+    // Springs, damping and (Swimmer) fluid forces at each trace state, against MuJoCo's qfrc_passive.
+    for name in traces() {
+        let (t, mut env) = trace(&name);
+        for l in &t.lines {
+            let Some(want) = &l.qfrc_passive else { continue };
+            env.set_state(&l.qpos, &l.qvel).unwrap();
+            let got = &env.data().qfrc_passive;
+            let scale = 1.0 + want.iter().map(|x| x.abs()).fold(0.0, f64::max);
+            assert!(max_abs_diff(got, want) <= 1e-9 * scale, "{name}:{}: qfrc_passive {got:?} vs {want:?}", l.line_no);
+        }
+    }
+}
+
+#[test]
 fn onestep_replay_meets_the_targets() {
     for name in traces() {
         let (t, mut env) = trace(&name);
