@@ -34,8 +34,10 @@ fn model_facts_equal_mujocos_compiled_model() {
         assert_eq!((env.dt() / m.opt.timestep).round() as u64, j["frame_skip"].as_u64().unwrap(), "{id} frame_skip");
         let bodies = j["bodies"].as_array().unwrap();
         assert_eq!(m.bodies.len(), bodies.len(), "{id} body count");
-        for (b, jb) in m.bodies.iter().zip(bodies) {
-            assert_eq!(b.name, jb["name"].as_str().unwrap_or("world"), "{id} body order");
+        for (i, (b, jb)) in m.bodies.iter().zip(bodies).enumerate() {
+            // MuJoCo bodies without a name are called body<id> in our URDFs.
+            let want = jb["name"].as_str().map(str::to_string).unwrap_or(format!("body{i}"));
+            assert_eq!(b.name, want, "{id} body order");
             let mass = num(&jb["mass"]);
             assert!(rel(b.mass, mass) <= 1e-5 || (mass == 0.0 && b.mass == 0.0), "{id} {} mass {} vs {mass}", b.name, b.mass);
             for (k, want) in nums(&jb["inertia"]).into_iter().enumerate() {

@@ -71,7 +71,7 @@ def main():
     m = u.model
     robot = ROBOT_FILES[args.env_id]
     name = lambda kind, i: mujoco.mj_id2name(m, kind, i)
-    body_name = lambda b: "world" if b == 0 else name(mujoco.mjtObj.mjOBJ_BODY, b)
+    body_name = lambda b: "world" if b == 0 else (name(mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}")
     jnt_name = lambda j: name(mujoco.mjtObj.mjOBJ_JOINT, j)
     geom_name = lambda g: name(mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
 

@@ -49,12 +49,12 @@
   </link>
   <joint name="ankle_1" type="revolute">
     <parent link="aux_1"/>
-    <child link="None"/>
+    <child link="body4"/>
     <origin xyz="0.2 0.2 0.0" rpy="0.0 -0.0 0.0"/>
     <axis xyz="-0.7071067811865475 0.7071067811865475 0.0"/>
     <limit lower="0.5235987755982988" upper="1.2217304763960306" effort="0" velocity="0"/>
   </joint>
-  <link name="None">
+  <link name="body4">
     <inertial>
       <origin xyz="0.2 0.2 0.0" rpy="1.5707963267948961 -0.7853981633974482 -0.785398163397448"/>
       <mass value="0.06759220453268026"/>
@@ -95,12 +95,12 @@
   </link>
   <joint name="ankle_2" type="revolute">
     <parent link="aux_2"/>
-    <child link="None"/>
+    <child link="body7"/>
     <origin xyz="-0.2 0.2 0.0" rpy="0.0 -0.0 0.0"/>
     <axis xyz="0.7071067811865475 0.7071067811865475 0.0"/>
     <limit lower="-1.2217304763960306" upper="-0.5235987755982988" effort="0" velocity="0"/>
   </joint>
-  <link name="None">
+  <link name="body7">
     <inertial>
       <origin xyz="-0.2 0.2 0.0" rpy="1.5707963267948961 0.7853981633974482 0.785398163397448"/>
       <mass value="0.06759220453268026"/>
@@ -141,12 +141,12 @@
   </link>
   <joint name="ankle_3" type="revolute">
     <parent link="aux_3"/>
-    <child link="None"/>
+    <child link="body10"/>
     <origin xyz="-0.2 -0.2 0.0" rpy="0.0 -0.0 0.0"/>
     <axis xyz="-0.7071067811865475 0.7071067811865475 0.0"/>
     <limit lower="-1.2217304763960306" upper="-0.5235987755982988" effort="0" velocity="0"/>
   </joint>
-  <link name="None">
+  <link name="body10">
     <inertial>
       <origin xyz="-0.2 -0.2 0.0" rpy="-1.5707963267948961 0.7853981633974482 -0.785398163397448"/>
       <mass value="0.06759220453268026"/>
@@ -187,12 +187,12 @@
   </link>
   <joint name="ankle_4" type="revolute">
     <parent link="aux_4"/>
-    <child link="None"/>
+    <child link="body13"/>
     <origin xyz="0.2 -0.2 0.0" rpy="0.0 -0.0 0.0"/>
     <axis xyz="0.7071067811865475 0.7071067811865475 0.0"/>
     <limit lower="0.5235987755982988" upper="1.2217304763960306" effort="0" velocity="0"/>
   </joint>
-  <link name="None">
+  <link name="body13">
     <inertial>
       <origin xyz="0.2 -0.2 0.0" rpy="-1.5707963267948961 -0.7853981633974482 0.785398163397448"/>
       <mass value="0.06759220453268026"/>

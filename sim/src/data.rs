@@ -100,6 +100,7 @@ pub(crate) struct Scratch {
     pub breaks: Vec<f64>,
     pub q0: Vec<f64>,
     pub v0: Vec<f64>,
+    pub qk: [Vec<f64>; 4],
     pub vk: [Vec<f64>; 4],
     pub ak: [Vec<f64>; 4],
     pub qtmp: Vec<f64>,
@@ -152,6 +153,7 @@ impl Data {
         s.v0 = z(nv);
         s.qtmp = z(m.nq);
         s.vk = [z(nv), z(nv), z(nv), z(nv)];
+        s.qk = [z(m.nq), z(m.nq), z(m.nq), z(m.nq)];
         s.ak = [z(nv), z(nv), z(nv), z(nv)];
         d
     }

@@ -65,26 +65,64 @@ fn euler(m: &Model, d: &mut Data) {
     d.scratch.q0 = q0;
 }
 
+/// RK4 position update: out = q0 "+" h * sum_j w_j * qdot(q_j, v_j). Hinges and slides are
+/// linear. A free joint's quaternion is combined linearly in quaternion coordinates,
+/// qdot = 1/2 q (x) (0, w_local), then normalised: this is what MuJoCo 4.0.1's RK4 does (measured
+/// against mj_RungeKutta: integrating each stage on the manifold instead leaves 1e-6 per step).
+fn rk_positions(m: &Model, q0: &[f64], qs: &[&[f64]], vs: &[&[f64]], w: &[f64], h: f64, out: &mut [f64]) {
+    for j in &m.joints {
+        let (a, b) = (j.qpos_adr, j.dof_adr);
+        let nlin = match j.kind {
+            JointKind::Hinge | JointKind::Slide => 1,
+            JointKind::Free => 3,
+        };
+        for k in 0..nlin {
+            let mut x = q0[a + k];
+            for (v, wt) in vs.iter().zip(w) {
+                x += h * wt * v[b + k];
+            }
+            out[a + k] = x;
+        }
+        if j.kind == JointKind::Free {
+            let mut acc = Quaternion::new(q0[a + 3], q0[a + 4], q0[a + 5], q0[a + 6]);
+            for ((q, v), wt) in qs.iter().zip(vs).zip(w) {
+                let qj = Quaternion::new(q[a + 3], q[a + 4], q[a + 5], q[a + 6]);
+                let om = Quaternion::new(0.0, v[b + 3], v[b + 4], v[b + 5]);
+                acc += (qj * om) * (0.5 * h * wt);
+            }
+            let n = acc.norm();
+            let acc = if n > 0.0 { acc / n } else { Quaternion::new(1.0, 0.0, 0.0, 0.0) };
+            out[a + 3] = acc.w;
+            out[a + 4] = acc.i;
+            out[a + 5] = acc.j;
+            out[a + 6] = acc.k;
+        }
+    }
+}
+
 fn rk4(m: &Model, d: &mut Data) {
+    // MuJoCo's tableau: each stage uses only the previous one (A is diagonal below the diagonal).
     const A: [f64; 3] = [0.5, 0.5, 1.0];
     const B: [f64; 4] = [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
     let nv = m.nv;
     let h = m.opt.timestep;
+    forward(m, d);
     let mut s = std::mem::take(&mut d.scratch);
     s.q0.copy_from_slice(&d.qpos);
     s.v0.copy_from_slice(&d.qvel);
-    d.scratch = std::mem::take(&mut s);
-    forward(m, d);
-    let mut s = std::mem::take(&mut d.scratch);
-    s.vk[0].copy_from_slice(&s.v0);
+    s.qk[0].copy_from_slice(&d.qpos);
+    s.vk[0].copy_from_slice(&d.qvel);
     s.ak[0].copy_from_slice(&d.qacc);
     for i in 1..4 {
         let a = A[i - 1];
-        // Stage i uses only the previous stage (the tableau is diagonal).
         for k in 0..nv {
             s.vk[i][k] = s.v0[k] + h * a * s.ak[i - 1][k];
         }
-        integrate_pos(m, &s.q0, &s.vk[i - 1], a * h, &mut d.qpos);
+        {
+            let (done, rest) = s.qk.split_at_mut(i);
+            rk_positions(m, &s.q0, &[&done[i - 1]], &[&s.vk[i - 1]], &[a], h, &mut rest[0]);
+        }
+        d.qpos.copy_from_slice(&s.qk[i]);
         d.qvel.copy_from_slice(&s.vk[i]);
         d.scratch = std::mem::take(&mut s);
         forward(m, d);
@@ -92,12 +130,17 @@ fn rk4(m: &Model, d: &mut Data) {
         s.ak[i].copy_from_slice(&d.qacc);
     }
     for k in 0..nv {
-        let vbar = B[0] * s.vk[0][k] + B[1] * s.vk[1][k] + B[2] * s.vk[2][k] + B[3] * s.vk[3][k];
         let abar = B[0] * s.ak[0][k] + B[1] * s.ak[1][k] + B[2] * s.ak[2][k] + B[3] * s.ak[3][k];
-        s.nv_a[k] = vbar;
         d.qvel[k] = s.v0[k] + h * abar;
     }
-    integrate_pos(m, &s.q0, &s.nv_a, h, &mut d.qpos);
+    rk_positions(
+        m,
+        &s.q0,
+        &[&s.qk[0], &s.qk[1], &s.qk[2], &s.qk[3]],
+        &[&s.vk[0], &s.vk[1], &s.vk[2], &s.vk[3]],
+        &B,
+        h,
+        &mut d.qpos,
+    );
     d.scratch = s;
 }
-
