@@ -1,10 +1,14 @@
 //! `rl bench sim --env ID [--steps N] [--envs K] [--threads T] --json`: env steps per second with
-//! uniform random actions, resetting on termination or truncation.
+//! uniform random actions: K instances in a [`robots::VecEnv`] (same-step autoreset on termination
+//! or truncation) stepped on a rayon pool of T threads of its own. `resets` counts the automatic
+//! resets; `rss_bytes_per_env` is the growth of the resident set while building and resetting the
+//! K instances, divided by K (null where /proc is not available).
 
 use anyhow::{bail, Result};
 use clap::Subcommand;
-use rayon::prelude::*;
+use rand::Rng;
 use serde_json::json;
+use std::sync::Arc;
 
 #[derive(Subcommand)]
 pub enum BenchCmd {
@@ -36,40 +40,49 @@ fn sim(id: &str, steps: usize, k: usize, threads: usize, as_json: bool) -> Resul
     if k == 0 || threads == 0 || steps == 0 {
         bail!("--steps, --envs and --threads must be positive");
     }
-    let mut instances = Vec::with_capacity(k);
-    for i in 0..k {
-        let mut e = robots::make_default(id)?;
-        e.reset(Some(i as u64));
-        instances.push((e, crate::util::rng(1000 + i as u64)));
-    }
+    let pool = Arc::new(rayon::ThreadPoolBuilder::new().num_threads(threads).build()?);
+    let rss0 = rss_bytes();
+    let mut venv = robots::VecEnv::builder(id).num_envs(k).pool(pool).build()?;
+    venv.reset(Some(0));
+    let rss_per_env = rss0.zip(rss_bytes()).map(|(a, b)| b.saturating_sub(a) as f64 / k as f64);
+    let space = venv.action_space().clone();
+    let mut rng = crate::util::rng(1000);
+    let mut actions = vec![0.0; k * space.dim()];
     let per = steps.div_ceil(k);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
     let t0 = std::time::Instant::now();
-    let resets: usize = pool.install(|| {
-        instances
-            .par_iter_mut()
-            .map(|(env, rng)| {
-                let space = env.action_space();
-                let mut resets = 0;
-                for _ in 0..per {
-                    let a = crate::util::uniform_action(rng, &space);
-                    let s = env.step(&a).expect("valid action");
-                    if s.terminated || s.truncated {
-                        env.reset(None);
-                        resets += 1;
-                    }
-                }
-                resets
-            })
-            .sum()
-    });
+    for _ in 0..per {
+        for a in actions.chunks_mut(space.dim()) {
+            uniform_action_into(&mut rng, &space, a);
+        }
+        venv.step(&actions)?;
+    }
     let secs = t0.elapsed().as_secs_f64();
+    let resets = venv.episodes();
     let total = per * k;
     let sps = total as f64 / secs;
     if as_json {
-        println!("{}", json!({"env": id, "env_steps_per_s": sps, "steps": total, "envs": k, "threads": threads, "seconds": secs, "resets": resets}));
+        println!(
+            "{}",
+            json!({"env": id, "env_steps_per_s": sps, "steps": total, "envs": k, "threads": threads, "seconds": secs, "resets": resets, "rss_bytes_per_env": rss_per_env})
+        );
     } else {
-        println!("{id}: {total} env steps on {k} envs, {threads} threads: {secs:.3} s, {sps:.0} env steps/s ({resets} resets)");
+        let rss = rss_per_env.map_or(String::new(), |b| format!(", {:.0} KiB RSS per env", b / 1024.0));
+        println!("{id}: {total} env steps on {k} envs, {threads} threads: {secs:.3} s, {sps:.0} env steps/s ({resets} resets{rss})");
     }
     Ok(())
+}
+
+/// `crate::util::uniform_action` into a buffer: uniform in the space, U(-1, 1) where unbounded.
+fn uniform_action_into(rng: &mut impl Rng, space: &robots::BoxSpace, out: &mut [f64]) {
+    for ((o, &lo), &hi) in out.iter_mut().zip(&space.low).zip(&space.high) {
+        *o = if lo.is_finite() && hi.is_finite() && hi > lo { rng.random_range(lo..hi) } else { rng.random_range(-1.0..1.0) };
+    }
+}
+
+/// Resident set size of this process (Linux: VmRSS of /proc/self/status), if known.
+fn rss_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }

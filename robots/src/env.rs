@@ -92,6 +92,18 @@ pub trait Env: Send {
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info);
     /// TimeLimit's truncation flag for the current step count.
     fn truncated(&self) -> bool;
+    /// Whether `obs()` is a function of (qpos, qvel) alone. False where the observation holds
+    /// quantities MuJoCo leaves from inside the last step (contact forces `cfrc_ext` from the last
+    /// Runge-Kutta stage, stale after `set_state` and zero after a reset, as in Gymnasium).
+    fn obs_is_state_function(&self) -> bool {
+        true
+    }
+    /// Whether `evaluate` reproduces the step's reward from (prev_qpos, current state). False where
+    /// the reward reads positions MuJoCo evaluates at the last Runge-Kutta stage (Ant's torso
+    /// `xpos`, Humanoid's mass centre from `xipos`), which differ from the final state's.
+    fn reward_is_state_function(&self) -> bool {
+        true
+    }
     /// (qpos, qvel) in MuJoCo's convention.
     fn state(&self) -> (Vec<f64>, Vec<f64>) {
         (self.data().qpos.clone(), self.data().qvel.clone())

@@ -5,13 +5,21 @@
 //! builds an env from its id and keyword parameters; the robots' URDFs and sidecars are compiled
 //! into the binary, so nothing is read from disk unless a custom `xml_file` is given.
 
+pub mod ant;
 pub mod env;
+pub mod half_cheetah;
 pub mod hopper;
+pub mod humanoid;
+pub mod inverted_pendulum;
 pub mod kwargs;
 pub mod mujoco_env;
+pub mod swimmer;
 pub mod trace;
+pub mod vec_env;
+pub mod walker2d;
 
 pub use env::{BoxSpace, Env, EnvError, Info, Step};
+pub use vec_env::{VecEnv, VecEnvBuilder};
 
 use std::sync::Arc;
 
@@ -32,13 +40,25 @@ impl Version {
 }
 
 /// The registered ids, in the order `rl envs` lists them.
-pub const ENV_IDS: &[&str] = &["Hopper-v4", "Hopper-v5"];
+pub const ENV_IDS: &[&str] = &["Hopper-v4", "Hopper-v5", "Walker2d-v4", "Walker2d-v5", "InvertedPendulum-v4", "InvertedPendulum-v5", "Swimmer-v4", "Swimmer-v5", "HalfCheetah-v4", "HalfCheetah-v5", "Ant-v4", "Ant-v5", "Humanoid-v4", "Humanoid-v5"];
 
 /// Build an env from its id and keyword parameters (a JSON object, as `gymnasium.make` kwargs).
 pub fn make(id: &str, kwargs: &serde_json::Map<String, serde_json::Value>) -> Result<Box<dyn Env>, EnvError> {
     Ok(match id {
         "Hopper-v4" => Box::new(hopper::Hopper::new(Version::V4, kwargs)?),
         "Hopper-v5" => Box::new(hopper::Hopper::new(Version::V5, kwargs)?),
+        "Walker2d-v4" => Box::new(walker2d::Walker2d::new(Version::V4, kwargs)?),
+        "Walker2d-v5" => Box::new(walker2d::Walker2d::new(Version::V5, kwargs)?),
+        "InvertedPendulum-v4" => Box::new(inverted_pendulum::InvertedPendulum::new(Version::V4, kwargs)?),
+        "InvertedPendulum-v5" => Box::new(inverted_pendulum::InvertedPendulum::new(Version::V5, kwargs)?),
+        "Swimmer-v4" => Box::new(swimmer::Swimmer::new(Version::V4, kwargs)?),
+        "Swimmer-v5" => Box::new(swimmer::Swimmer::new(Version::V5, kwargs)?),
+        "HalfCheetah-v4" => Box::new(half_cheetah::HalfCheetah::new(Version::V4, kwargs)?),
+        "HalfCheetah-v5" => Box::new(half_cheetah::HalfCheetah::new(Version::V5, kwargs)?),
+        "Ant-v4" => Box::new(ant::Ant::new(Version::V4, kwargs)?),
+        "Ant-v5" => Box::new(ant::Ant::new(Version::V5, kwargs)?),
+        "Humanoid-v4" => Box::new(humanoid::Humanoid::new(Version::V4, kwargs)?),
+        "Humanoid-v5" => Box::new(humanoid::Humanoid::new(Version::V5, kwargs)?),
         _ => return Err(EnvError::UnknownEnv(id.into())),
     })
 }
@@ -53,6 +73,34 @@ const ASSETS: &[(&str, &str, &str)] = &[(
     "hopper",
     include_str!("../../assets/urdf/hopper.urdf"),
     include_str!("../../assets/urdf/hopper.toml"),
+), (
+    "walker2d",
+    include_str!("../../assets/urdf/walker2d.urdf"),
+    include_str!("../../assets/urdf/walker2d.toml"),
+), (
+    "walker2d_v5",
+    include_str!("../../assets/urdf/walker2d_v5.urdf"),
+    include_str!("../../assets/urdf/walker2d_v5.toml"),
+), (
+    "inverted_pendulum",
+    include_str!("../../assets/urdf/inverted_pendulum.urdf"),
+    include_str!("../../assets/urdf/inverted_pendulum.toml"),
+), (
+    "swimmer",
+    include_str!("../../assets/urdf/swimmer.urdf"),
+    include_str!("../../assets/urdf/swimmer.toml"),
+), (
+    "half_cheetah",
+    include_str!("../../assets/urdf/half_cheetah.urdf"),
+    include_str!("../../assets/urdf/half_cheetah.toml"),
+), (
+    "ant",
+    include_str!("../../assets/urdf/ant.urdf"),
+    include_str!("../../assets/urdf/ant.toml"),
+), (
+    "humanoid",
+    include_str!("../../assets/urdf/humanoid.urdf"),
+    include_str!("../../assets/urdf/humanoid.toml"),
 )];
 
 /// Load a robot's model: the built-in asset, or a URDF file (with its `.toml` sidecar beside it)

@@ -56,6 +56,8 @@ impl MujocoEnv {
             self.rng = ChaCha8Rng::seed_from_u64(s);
         }
         self.elapsed = 0;
+        // mj_resetData zeroes ctrl (Humanoid's observation shows qfrc_actuator of the reset state).
+        self.data.ctrl.iter_mut().for_each(|c| *c = 0.0);
     }
 
     /// `n` samples of U[low, high).

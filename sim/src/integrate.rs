@@ -65,11 +65,13 @@ fn euler(m: &Model, d: &mut Data) {
     d.scratch.q0 = q0;
 }
 
-/// RK4 position update: out = q0 "+" h * sum_j w_j * qdot(q_j, v_j). Hinges and slides are
-/// linear. A free joint's quaternion is combined linearly in quaternion coordinates,
-/// qdot = 1/2 q (x) (0, w_local), then normalised: this is what MuJoCo 4.0.1's RK4 does (measured
-/// against mj_RungeKutta: integrating each stage on the manifold instead leaves 1e-6 per step).
-fn rk_positions(m: &Model, q0: &[f64], qs: &[&[f64]], vs: &[&[f64]], w: &[f64], h: f64, out: &mut [f64]) {
+/// RK4 position update: out = q0 + h * sum_j w_j * qdot(q_j, v_j), with qpos treated as a plain
+/// vector, as MuJoCo 4.0.1's RK4 does: a free joint's quaternion moves along
+/// qdot = 1/2 q_j (x) (0, w_local) of the stage's own (unnormalised) quaternion, and only the final
+/// update is normalised (kinematics normalise stage quaternions when they use them). Measured
+/// against mj_RungeKutta: integrating each stage on the rotation manifold instead leaves 1e-6 per
+/// step on a free body, normalising the stages 1e-4 under stiff joint-limit forces.
+fn rk_positions(m: &Model, q0: &[f64], qs: &[&[f64]], vs: &[&[f64]], w: &[f64], h: f64, normalize: bool, out: &mut [f64]) {
     for j in &m.joints {
         let (a, b) = (j.qpos_adr, j.dof_adr);
         let nlin = match j.kind {
@@ -91,7 +93,13 @@ fn rk_positions(m: &Model, q0: &[f64], qs: &[&[f64]], vs: &[&[f64]], w: &[f64], 
                 acc += (qj * om) * (0.5 * h * wt);
             }
             let n = acc.norm();
-            let acc = if n > 0.0 { acc / n } else { Quaternion::new(1.0, 0.0, 0.0, 0.0) };
+            let acc = if !normalize {
+                acc
+            } else if n > 0.0 {
+                acc / n
+            } else {
+                Quaternion::new(1.0, 0.0, 0.0, 0.0)
+            };
             out[a + 3] = acc.w;
             out[a + 4] = acc.i;
             out[a + 5] = acc.j;
@@ -120,7 +128,7 @@ fn rk4(m: &Model, d: &mut Data) {
         }
         {
             let (done, rest) = s.qk.split_at_mut(i);
-            rk_positions(m, &s.q0, &[&done[i - 1]], &[&s.vk[i - 1]], &[a], h, &mut rest[0]);
+            rk_positions(m, &s.q0, &[&done[i - 1]], &[&s.vk[i - 1]], &[a], h, false, &mut rest[0]);
         }
         d.qpos.copy_from_slice(&s.qk[i]);
         d.qvel.copy_from_slice(&s.vk[i]);
@@ -140,6 +148,7 @@ fn rk4(m: &Model, d: &mut Data) {
         &[&s.vk[0], &s.vk[1], &s.vk[2], &s.vk[3]],
         &B,
         h,
+        true,
         &mut d.qpos,
     );
     d.scratch = s;

@@ -1,0 +1,453 @@
+//! A vectorised env: K independent instances of one env id, stepped in parallel with rayon, with
+//! batched, preallocated outputs and automatic resets. This is what the learners (off-policy
+//! SAC/TD3-style loops and PPO) and `rl bench sim` step.
+//!
+//! # Layout
+//!
+//! Every batched buffer is indexed by instance `i` in `0..num_envs()`; vectors of vectors are
+//! flattened row-major: `obs()[i * obs_dim..(i + 1) * obs_dim]` is instance `i`'s observation
+//! (see [`VecEnv::obs_row`]), and the action slice given to [`VecEnv::step`] is
+//! `num_envs() * action_dim()` long with instance `i`'s action at `i * action_dim`.
+//!
+//! # Automatic reset: same-step
+//!
+//! When instance `i`'s episode ends (terminated or truncated) in a call to [`VecEnv::step`], the
+//! instance is reset *in the same call* (the convention of SB3's `VecEnv` and of CleanRL's
+//! envpool-style loops, Gymnasium's `AutoresetMode.SAME_STEP`):
+//! - [`VecEnv::obs`] row `i` holds the **new** episode's first observation (what the policy acts
+//!   on next);
+//! - [`VecEnv::final_obs`] row `i` holds the **last** observation of the ended episode (Gymnasium's
+//!   `final_obs`, SB3's `terminal_observation`), so a learner can bootstrap from it on truncation;
+//! - [`VecEnv::rewards`], [`VecEnv::terminated`], [`VecEnv::truncated`] and [`VecEnv::infos`]
+//!   describe the step that ended the episode.
+//!
+//! For instances whose episode did not end, `final_obs` row `i` equals `obs` row `i`, so
+//! `final_obs()` is always the true next observation of the transition just taken
+//! (`(obs_before, action, rewards[i], final_obs[i], terminated[i])` is the replay-buffer tuple).
+//!
+//! Note that Gymnasium 1.x's own vector envs default to *next-step* autoreset
+//! (`AutoresetMode.NEXT_STEP`: the step after an episode ends ignores the action, resets, and
+//! returns the first observation with zero reward); we do not implement that mode.
+//!
+//! # Seeds and determinism
+//!
+//! `reset(Some(seed))` resets instance `i` with seed `seed + i` (wrapping); automatic resets and
+//! `reset(None)` continue each instance's own reset-noise generator. The instances share nothing
+//! mutable and rayon only decides which thread steps which instance, so the outputs for a given
+//! seed and action sequence are bit-identical whatever the thread count. (An instance that was
+//! never given a seed draws its reset noise from an OS-seeded generator, as a single env does.)
+//!
+//! # Cost
+//!
+//! All batch buffers are allocated at construction; `step` copies each instance's `Step::obs`
+//! into them and allocates nothing else itself (the per-instance `Env::step` still returns its
+//! observation and info by value).
+
+use crate::env::{check_action, BoxSpace, Env, EnvError, Info};
+use rayon::prelude::*;
+use std::sync::Arc;
+
+/// Which rayon pool steps the instances.
+enum Pool {
+    /// rayon's global pool (whatever thread count it was configured with).
+    Global,
+    /// A pool owned by this `VecEnv` or shared with the caller.
+    Shared(Arc<rayon::ThreadPool>),
+}
+
+/// One instance and its running episode statistics.
+struct Instance {
+    env: Box<dyn Env>,
+    /// Sum of rewards and number of steps of the current episode.
+    ep_return: f64,
+    ep_length: usize,
+}
+
+/// Builder of a [`VecEnv`]: env id, keyword parameters, instance count and thread pool.
+pub struct VecEnvBuilder {
+    id: String,
+    kwargs: serde_json::Map<String, serde_json::Value>,
+    num_envs: usize,
+    pool: Pool,
+    threads: Option<usize>,
+}
+
+impl VecEnvBuilder {
+    /// Keyword parameters for every instance (a JSON object, as `gymnasium.make` kwargs).
+    pub fn kwargs(mut self, kwargs: serde_json::Map<String, serde_json::Value>) -> Self {
+        self.kwargs = kwargs;
+        self
+    }
+    /// Number of instances K (default 1).
+    pub fn num_envs(mut self, k: usize) -> Self {
+        self.num_envs = k;
+        self
+    }
+    /// Step on a rayon pool of its own with this many threads (built by [`VecEnvBuilder::build`]).
+    pub fn threads(mut self, threads: usize) -> Self {
+        self.threads = Some(threads);
+        self
+    }
+    /// Step on this pool (e.g. one shared by several `VecEnv`s or with the learner).
+    pub fn pool(mut self, pool: Arc<rayon::ThreadPool>) -> Self {
+        self.pool = Pool::Shared(pool);
+        self.threads = None;
+        self
+    }
+    /// Build the K instances with [`crate::make`]. They are not reset: call [`VecEnv::reset`]
+    /// before the first [`VecEnv::step`].
+    pub fn build(self) -> Result<VecEnv, EnvError> {
+        let pool = match self.threads {
+            Some(t) => Pool::Shared(Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t.max(1))
+                    .thread_name(|i| format!("vec-env-{i}"))
+                    .build()
+                    .map_err(|e| EnvError::Kwarg { env: self.id.clone(), key: "threads".into(), msg: e.to_string() })?,
+            )),
+            None => self.pool,
+        };
+        let envs = (0..self.num_envs).map(|_| crate::make(&self.id, &self.kwargs)).collect::<Result<Vec<_>, _>>()?;
+        VecEnv::with_pool(envs, pool)
+    }
+}
+
+/// K instances of one env, stepped in parallel, with batched outputs and same-step autoreset
+/// (see the [module documentation](self)).
+pub struct VecEnv {
+    id: String,
+    instances: Vec<Instance>,
+    pool: Pool,
+    observation_space: BoxSpace,
+    action_space: BoxSpace,
+    obs_dim: usize,
+    action_dim: usize,
+    /// Set by `reset`; `step` before it panics.
+    was_reset: bool,
+    /// Episodes finished (by termination or truncation) since construction.
+    episodes: usize,
+    obs: Vec<f64>,
+    final_obs: Vec<f64>,
+    rewards: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    infos: Vec<Info>,
+    final_returns: Vec<f64>,
+    final_lengths: Vec<usize>,
+}
+
+impl VecEnv {
+    /// Start building a `VecEnv` of env `id` (default: 1 instance, default kwargs, rayon's global
+    /// pool).
+    pub fn builder(id: &str) -> VecEnvBuilder {
+        VecEnvBuilder { id: id.into(), kwargs: serde_json::Map::new(), num_envs: 1, pool: Pool::Global, threads: None }
+    }
+
+    /// `k` instances of `make(id, kwargs)`, stepped on rayon's global pool.
+    pub fn new(id: &str, kwargs: &serde_json::Map<String, serde_json::Value>, k: usize) -> Result<VecEnv, EnvError> {
+        VecEnv::builder(id).kwargs(kwargs.clone()).num_envs(k).build()
+    }
+
+    /// Wrap already-built instances (e.g. with per-instance kwargs). They must share one id and
+    /// the observation and action dimensions; stepped on `pool` or, if `None`, the global pool.
+    pub fn from_envs(envs: Vec<Box<dyn Env>>, pool: Option<Arc<rayon::ThreadPool>>) -> Result<VecEnv, EnvError> {
+        VecEnv::with_pool(envs, pool.map_or(Pool::Global, Pool::Shared))
+    }
+
+    fn with_pool(envs: Vec<Box<dyn Env>>, pool: Pool) -> Result<VecEnv, EnvError> {
+        let bad = |msg: String| EnvError::Kwarg { env: "VecEnv".into(), key: "envs".into(), msg };
+        let first = envs.first().ok_or_else(|| bad("a VecEnv needs at least one instance".into()))?;
+        let (id, observation_space, action_space) = (first.id().to_string(), first.observation_space(), first.action_space());
+        let (obs_dim, action_dim) = (observation_space.dim(), action_space.dim());
+        if let Some(e) = envs.iter().find(|e| e.id() != id || e.obs_dim() != obs_dim || e.action_dim() != action_dim) {
+            return Err(bad(format!(
+                "instances differ: {id} (obs {obs_dim}, action {action_dim}) and {} (obs {}, action {})",
+                e.id(),
+                e.obs_dim(),
+                e.action_dim()
+            )));
+        }
+        if action_dim == 0 || obs_dim == 0 {
+            return Err(bad(format!("{id}: empty observation or action space")));
+        }
+        let k = envs.len();
+        let mut obs = Vec::with_capacity(k * obs_dim);
+        for e in &envs {
+            obs.extend(e.obs());
+        }
+        Ok(VecEnv {
+            id,
+            instances: envs.into_iter().map(|env| Instance { env, ep_return: 0.0, ep_length: 0 }).collect(),
+            pool,
+            observation_space,
+            action_space,
+            obs_dim,
+            action_dim,
+            was_reset: false,
+            episodes: 0,
+            final_obs: obs.clone(),
+            obs,
+            rewards: vec![0.0; k],
+            terminated: vec![false; k],
+            truncated: vec![false; k],
+            infos: vec![Info::default(); k],
+            final_returns: vec![0.0; k],
+            final_lengths: vec![0; k],
+        })
+    }
+
+    /// Reset every instance: instance `i` with seed `seed + i` (wrapping) when a seed is given,
+    /// otherwise continuing its own generator. Fills `obs` (and `final_obs`, equal to it) and
+    /// `infos` with the reset observations and infos; clears rewards, flags and episode statistics.
+    pub fn reset(&mut self, seed: Option<u64>) -> &[f64] {
+        let d = self.obs_dim;
+        if parallel(&self.pool, self.instances.len()) {
+            let items = (
+                self.instances.par_iter_mut(),
+                self.obs.par_chunks_mut(d),
+                self.final_obs.par_chunks_mut(d),
+                self.infos.par_iter_mut(),
+            );
+            let run = || items.into_par_iter().enumerate().for_each(|(i, item)| reset_one(i, seed, item));
+            match &self.pool {
+                Pool::Shared(p) => p.install(run),
+                Pool::Global => run(),
+            }
+        } else {
+            for (i, inst) in self.instances.iter_mut().enumerate() {
+                let r = i * d..(i + 1) * d;
+                reset_one(i, seed, (inst, &mut self.obs[r.clone()], &mut self.final_obs[r], &mut self.infos[i]));
+            }
+        }
+        self.rewards.fill(0.0);
+        self.terminated.fill(false);
+        self.truncated.fill(false);
+        self.final_returns.fill(0.0);
+        self.final_lengths.fill(0);
+        self.was_reset = true;
+        &self.obs
+    }
+
+    /// Step every instance with its action (`actions` is `num_envs() * action_dim()` long,
+    /// row-major), resetting the instances whose episode ended (same-step autoreset, see the
+    /// module documentation). Results are in [`VecEnv::obs`], [`VecEnv::final_obs`],
+    /// [`VecEnv::rewards`], [`VecEnv::terminated`], [`VecEnv::truncated`], [`VecEnv::infos`].
+    ///
+    /// Returns the number of episodes that ended in this step.
+    ///
+    /// # Errors
+    /// [`EnvError::ActionLength`] (with the total lengths) or [`EnvError::ActionNotFinite`] (with
+    /// the flat index: instance `index / action_dim()`); no instance is stepped then. An error
+    /// from an instance's own `Env::step` on a valid action (a simulator error; not expected) is
+    /// passed on, and the batch is then partially stepped.
+    ///
+    /// # Panics
+    /// If [`VecEnv::reset`] was never called.
+    pub fn step(&mut self, actions: &[f64]) -> Result<usize, EnvError> {
+        check_action(actions, self.instances.len() * self.action_dim)?;
+        assert!(self.was_reset, "VecEnv::step called before VecEnv::reset");
+        let (d, a) = (self.obs_dim, self.action_dim);
+        let ended = if parallel(&self.pool, self.instances.len()) {
+            let items = (
+                self.instances.par_iter_mut(),
+                actions.par_chunks(a),
+                self.obs.par_chunks_mut(d),
+                self.final_obs.par_chunks_mut(d),
+                self.rewards.par_iter_mut(),
+                self.terminated.par_iter_mut(),
+                self.truncated.par_iter_mut(),
+                self.infos.par_iter_mut(),
+                self.final_returns.par_iter_mut(),
+                self.final_lengths.par_iter_mut(),
+            );
+            let run = || items.into_par_iter().map(step_one).try_reduce(|| 0, |x, y| Ok(x + y));
+            match &self.pool {
+                Pool::Shared(p) => p.install(run),
+                Pool::Global => run(),
+            }
+        } else {
+            let mut ended = 0;
+            for (i, inst) in self.instances.iter_mut().enumerate() {
+                let r = i * d..(i + 1) * d;
+                ended += step_one((
+                    inst,
+                    &actions[i * a..(i + 1) * a],
+                    &mut self.obs[r.clone()],
+                    &mut self.final_obs[r],
+                    &mut self.rewards[i],
+                    &mut self.terminated[i],
+                    &mut self.truncated[i],
+                    &mut self.infos[i],
+                    &mut self.final_returns[i],
+                    &mut self.final_lengths[i],
+                ))?;
+            }
+            Ok(ended)
+        }?;
+        self.episodes += ended;
+        Ok(ended)
+    }
+
+    /// The env id of every instance.
+    pub fn id(&self) -> &str {
+        &self.id
+    }
+    /// Number of instances K.
+    pub fn num_envs(&self) -> usize {
+        self.instances.len()
+    }
+    /// Dimension of one instance's observation.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    /// Dimension of one instance's action.
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+    /// One instance's action space (the same for all).
+    pub fn action_space(&self) -> &BoxSpace {
+        &self.action_space
+    }
+    /// One instance's observation space (the same for all).
+    pub fn observation_space(&self) -> &BoxSpace {
+        &self.observation_space
+    }
+    /// Control timestep of one instance.
+    pub fn dt(&self) -> f64 {
+        self.instances[0].env.dt()
+    }
+    /// Worker threads that step the instances (1 means they are stepped on the calling thread).
+    pub fn threads(&self) -> usize {
+        match &self.pool {
+            Pool::Global => rayon::current_num_threads(),
+            Pool::Shared(p) => p.current_num_threads(),
+        }
+    }
+
+    /// Current observations, K x obs_dim row-major: what the policy acts on next (after an
+    /// automatic reset, the new episode's first observation).
+    pub fn obs(&self) -> &[f64] {
+        &self.obs
+    }
+    /// Instance `i`'s row of [`VecEnv::obs`].
+    pub fn obs_row(&self, i: usize) -> &[f64] {
+        &self.obs[i * self.obs_dim..(i + 1) * self.obs_dim]
+    }
+    /// Next observations of the last step's transitions, K x obs_dim row-major: for an instance
+    /// whose episode ended, the ended episode's last observation (Gymnasium's `final_obs`, SB3's
+    /// `terminal_observation`); otherwise equal to its row of [`VecEnv::obs`].
+    pub fn final_obs(&self) -> &[f64] {
+        &self.final_obs
+    }
+    /// Instance `i`'s row of [`VecEnv::final_obs`].
+    pub fn final_obs_row(&self, i: usize) -> &[f64] {
+        &self.final_obs[i * self.obs_dim..(i + 1) * self.obs_dim]
+    }
+    /// Rewards of the last step.
+    pub fn rewards(&self) -> &[f64] {
+        &self.rewards
+    }
+    /// Whether the last step terminated each instance's episode (an MDP terminal state: do not
+    /// bootstrap).
+    pub fn terminated(&self) -> &[bool] {
+        &self.terminated
+    }
+    /// Whether the last step truncated each instance's episode (the time limit: bootstrap from
+    /// [`VecEnv::final_obs`]).
+    pub fn truncated(&self) -> &[bool] {
+        &self.truncated
+    }
+    /// Whether instance `i`'s episode ended (terminated or truncated) in the last step.
+    pub fn done(&self, i: usize) -> bool {
+        self.terminated[i] || self.truncated[i]
+    }
+    /// Infos of the last step (for an ended episode, the info of its last step; after
+    /// [`VecEnv::reset`], the reset infos). The infos of automatic resets are not kept.
+    pub fn infos(&self) -> &[Info] {
+        &self.infos
+    }
+    /// For each instance whose episode ended in the last step, that episode's undiscounted
+    /// return (Gymnasium's `RecordEpisodeStatistics` `r`); 0 for the others.
+    pub fn final_returns(&self) -> &[f64] {
+        &self.final_returns
+    }
+    /// For each instance whose episode ended in the last step, that episode's length in steps; 0
+    /// for the others.
+    pub fn final_lengths(&self) -> &[usize] {
+        &self.final_lengths
+    }
+    /// Episodes finished (by termination or truncation, i.e. automatic resets) since construction.
+    pub fn episodes(&self) -> usize {
+        self.episodes
+    }
+    /// Instance `i`, read-only (its state, model, step counter).
+    pub fn env(&self, i: usize) -> &dyn Env {
+        &*self.instances[i].env
+    }
+}
+
+type StepItem<'a> = (
+    &'a mut Instance,
+    &'a [f64],
+    &'a mut [f64],
+    &'a mut [f64],
+    &'a mut f64,
+    &'a mut bool,
+    &'a mut bool,
+    &'a mut Info,
+    &'a mut f64,
+    &'a mut usize,
+);
+
+/// Whether to go through the pool: not for one instance or one thread (saves the hand-off).
+fn parallel(pool: &Pool, k: usize) -> bool {
+    k > 1
+        && match pool {
+            Pool::Global => rayon::current_num_threads() > 1,
+            Pool::Shared(p) => p.current_num_threads() > 1,
+        }
+}
+
+/// Reset instance `i` (seed `seed + i`) into its rows of the batch buffers.
+fn reset_one(i: usize, seed: Option<u64>, (inst, obs, final_obs, info): (&mut Instance, &mut [f64], &mut [f64], &mut Info)) {
+    let (o, inf) = inst.env.reset(seed.map(|s| s.wrapping_add(i as u64)));
+    copy_obs(obs, &o, &*inst.env);
+    final_obs.copy_from_slice(obs);
+    *info = inf;
+    inst.ep_return = 0.0;
+    inst.ep_length = 0;
+}
+
+/// Step one instance into its rows of the batch buffers, resetting it if its episode ended.
+/// Returns 1 if it did, else 0.
+fn step_one(
+    (inst, action, obs, final_obs, reward, terminated, truncated, info, final_return, final_length): StepItem<'_>,
+) -> Result<usize, EnvError> {
+    let s = inst.env.step(action)?;
+    *reward = s.reward;
+    *terminated = s.terminated;
+    *truncated = s.truncated;
+    *info = s.info;
+    inst.ep_return += s.reward;
+    inst.ep_length += 1;
+    copy_obs(final_obs, &s.obs, &*inst.env);
+    if s.terminated || s.truncated {
+        *final_return = inst.ep_return;
+        *final_length = inst.ep_length;
+        inst.ep_return = 0.0;
+        inst.ep_length = 0;
+        let (o, _) = inst.env.reset(None);
+        copy_obs(obs, &o, &*inst.env);
+        Ok(1)
+    } else {
+        *final_return = 0.0;
+        *final_length = 0;
+        obs.copy_from_slice(final_obs);
+        Ok(0)
+    }
+}
+
+fn copy_obs(dst: &mut [f64], src: &[f64], env: &dyn Env) {
+    assert_eq!(src.len(), dst.len(), "{}: observation has {} elements, its space {}", env.id(), src.len(), dst.len());
+    dst.copy_from_slice(src);
+}
