@@ -113,6 +113,17 @@ pub fn make_frame(n: &Vector3<f64>, tangent: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::from_rows(&[n.transpose(), y.transpose(), z.transpose()])
 }
 
+/// Radius of the sphere around a geom's centre that contains it (MuJoCo's geom_rbound); planes
+/// are unbounded.
+pub fn bound_radius(s: &Shape) -> f64 {
+    match *s {
+        Shape::Plane => f64::INFINITY,
+        Shape::Sphere { radius } => radius,
+        Shape::Capsule { radius, half_length } => radius + half_length,
+        Shape::Box { half } => (half[0] * half[0] + half[1] * half[1] + half[2] * half[2]).sqrt(),
+    }
+}
+
 /// Find all contacts of the current pose into `d.contacts`.
 pub fn detect(m: &Model, d: &mut Data) {
     d.contacts.clear();
@@ -122,6 +133,15 @@ pub fn detect(m: &Model, d: &mut Data) {
         let (s1, s2) = (m.geoms[g1].shape, m.geoms[g2].shape);
         let (p1, r1) = (d.geom_xpos[g1], d.geom_xmat[g1]);
         let (p2, r2) = (d.geom_xpos[g2], d.geom_xmat[g2]);
+        // Bounding-sphere test first (exact colliders below only report dist < margin anyway).
+        let rb2 = m.geoms[g2].rbound;
+        if s1 == Shape::Plane {
+            if (p2 - p1).dot(&r1.column(2)) > rb2 + margin {
+                continue;
+            }
+        } else if (p2 - p1).norm_squared() > (m.geoms[g1].rbound + rb2 + margin).powi(2) {
+            continue;
+        }
         let mut push = |dist: f64, pos: Vector3<f64>, normal: Vector3<f64>, tangent: Vector3<f64>| {
             if dist < margin {
                 d.contacts.push(Contact {

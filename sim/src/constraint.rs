@@ -7,7 +7,7 @@
 //! converges to.
 
 use crate::data::{Data, RowKind};
-use crate::dynamics::{cholesky, cholesky_solve};
+use crate::dynamics::{cholesky, cholesky_solve, solve_tree};
 use crate::kinematics::add_point_jacobian;
 use crate::model::{JointKind, Model};
 
@@ -151,7 +151,14 @@ pub fn make_rows(m: &Model, d: &mut Data) {
     }
 }
 
-/// Solve for `d.qacc` given `d.qacc_smooth`, the factored mass matrix and the rows.
+/// Solve for `d.qacc` given `d.qacc_smooth`, the factored mass matrix (`d.qld`) and the rows.
+///
+/// Newton on the primal: with the active set S = {i : J_i x < aref_i}, the step solves
+/// (M + J_S' D_S J_S) p = -g. Through the Woodbury identity that is
+/// p = -(u - W_S (D_S^-1 + A_SS)^-1 J_S u), u = M^-1 g = (x - a0) + W_S D_S jar_S, with W = M^-1 J'
+/// and A = J W computed once per call: a few tree-sparse solves and an |S| x |S| factorisation
+/// instead of a dense nv x nv one per iteration. The line search is exact; when it accepts the
+/// step without crossing a breakpoint, the active set is consistent and x is the minimiser.
 pub fn solve(m: &Model, d: &mut Data) {
     let nv = m.nv;
     let nefc = d.efc.n;
@@ -161,82 +168,89 @@ pub fn solve(m: &Model, d: &mut Data) {
         return;
     }
     let s = &mut d.scratch;
+    let e = &d.efc;
     s.rows_a.resize(nefc, 0.0);
     s.rows_b.resize(nefc, 0.0);
-    let e = &d.efc;
-    let jar = &mut s.rows_a;
-    let sdir = &mut s.rows_b;
+    s.w.resize(nefc * nv, 0.0);
+    s.amat.resize(nefc * nefc, 0.0);
+    s.tvec.resize(nefc, 0.0);
+    s.gmat.resize(nefc * nefc, 0.0);
+    for i in 0..nefc {
+        let wi = &mut s.w[i * nv..(i + 1) * nv];
+        wi.copy_from_slice(&e.j[i * nv..(i + 1) * nv]);
+        solve_tree(m, &d.qld, wi);
+    }
+    for i in 0..nefc {
+        for j in 0..=i {
+            let v = dot(&e.j[i * nv..(i + 1) * nv], &s.w[j * nv..(j + 1) * nv]);
+            s.amat[i * nefc + j] = v;
+            s.amat[j * nefc + i] = v;
+        }
+    }
     let x = &mut d.qacc;
     let a0 = &d.qacc_smooth;
-    // Newton iterations: each step solves the quadratic of the current active set; when the exact
-    // line search accepts it without crossing a breakpoint, the active set is consistent and x
-    // is the minimiser.
+    let jar = &mut s.rows_a;
+    let sdir = &mut s.rows_b;
     for _iter in 0..m.opt.iterations.max(1) {
         for i in 0..nefc {
-            let mut r = -e.aref[i];
-            for k in 0..nv {
-                r += e.j[i * nv + k] * x[k];
-            }
-            jar[i] = r;
+            jar[i] = dot(&e.j[i * nv..(i + 1) * nv], x) - e.aref[i];
         }
-        // Gradient g = M (x - a0) + J_A' D_A jar_A, Hessian H = M + J_A' D_A J_A.
-        let g = &mut s.nv_a;
+        s.active.clear();
+        s.active.extend((0..nefc).filter(|&i| jar[i] < 0.0));
+        // u = M^-1 g.
+        let u = &mut s.nv_a;
         let dx = &mut s.nv_b;
         for k in 0..nv {
             dx[k] = x[k] - a0[k];
+            u[k] = dx[k];
         }
-        for i in 0..nv {
-            let mut v = 0.0;
+        for &i in s.active.iter() {
+            let c = e.d[i] * jar[i];
+            let wi = &s.w[i * nv..(i + 1) * nv];
             for k in 0..nv {
-                v += d.qm[i * nv + k] * dx[k];
+                u[k] += c * wi[k];
             }
-            g[i] = v;
         }
-        s.h.copy_from_slice(&d.qm);
-        for i in 0..nefc {
-            if jar[i] < 0.0 {
-                let di = e.d[i];
-                let row = &e.j[i * nv..(i + 1) * nv];
-                for a in 0..nv {
-                    if row[a] == 0.0 {
-                        continue;
-                    }
-                    g[a] += di * jar[i] * row[a];
-                    for b in 0..nv {
-                        s.h[a * nv + b] += di * row[a] * row[b];
-                    }
+        // p = -(u - W_S (D_S^-1 + A_SS)^-1 J_S u).
+        let p = &mut s.nv_c;
+        p.copy_from_slice(u);
+        let ns = s.active.len();
+        if ns > 0 {
+            for (a, &i) in s.active.iter().enumerate() {
+                s.tvec[a] = dot(&e.j[i * nv..(i + 1) * nv], u);
+                for (b, &j) in s.active.iter().enumerate() {
+                    s.gmat[a * ns + b] = s.amat[i * nefc + j];
+                }
+                s.gmat[a * ns + a] += e.r[i];
+            }
+            if !cholesky(&mut s.gmat[..ns * ns], ns) {
+                break;
+            }
+            cholesky_solve(&s.gmat[..ns * ns], ns, &mut s.tvec[..ns]);
+            for (a, &i) in s.active.iter().enumerate() {
+                let y = s.tvec[a];
+                let wi = &s.w[i * nv..(i + 1) * nv];
+                for k in 0..nv {
+                    p[k] -= y * wi[k];
                 }
             }
         }
-        if !cholesky(&mut s.h, nv) {
-            break;
+        for v in p.iter_mut() {
+            *v = -*v;
         }
-        let p = &mut s.nv_c;
-        for k in 0..nv {
-            p[k] = -g[k];
-        }
-        cholesky_solve(&s.h, nv, p);
         // Exact line search on the convex piecewise quadratic along p.
         let mp = &mut s.nv_d;
         for i in 0..nv {
-            let mut v = 0.0;
-            for k in 0..nv {
-                v += d.qm[i * nv + k] * p[k];
-            }
-            mp[i] = v;
+            mp[i] = dot(&d.qm[i * nv..(i + 1) * nv], p);
         }
-        let pmp: f64 = (0..nv).map(|k| p[k] * mp[k]).sum();
+        let pmp = dot(p, mp);
         if !(pmp > 0.0) {
-            // Zero gradient: x is already the minimiser.
+            // Zero step: x is already the minimiser.
             break;
         }
-        let c0: f64 = (0..nv).map(|k| dx[k] * mp[k]).sum();
+        let c0 = dot(dx, mp);
         for i in 0..nefc {
-            let mut v = 0.0;
-            for k in 0..nv {
-                v += e.j[i * nv + k] * p[k];
-            }
-            sdir[i] = v;
+            sdir[i] = dot(&e.j[i * nv..(i + 1) * nv], p);
         }
         s.breaks.clear();
         for i in 0..nefc {
@@ -278,14 +292,9 @@ pub fn solve(m: &Model, d: &mut Data) {
         }
     }
     // Forces and their joint-space resultant.
-    for k in 0..nv {
-        d.qfrc_constraint[k] = 0.0;
-    }
+    d.qfrc_constraint.iter_mut().for_each(|v| *v = 0.0);
     for i in 0..nefc {
-        let mut r = -e.aref[i];
-        for k in 0..nv {
-            r += e.j[i * nv + k] * x[k];
-        }
+        let r = dot(&e.j[i * nv..(i + 1) * nv], x) - e.aref[i];
         let f = if r < 0.0 { -e.d[i] * r } else { 0.0 };
         s.rows_a[i] = f;
         for k in 0..nv {
@@ -293,4 +302,9 @@ pub fn solve(m: &Model, d: &mut Data) {
         }
     }
     d.efc.force[..nefc].copy_from_slice(&s.rows_a[..nefc]);
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }

@@ -130,3 +130,54 @@ pub fn cholesky_solve(l: &[f64], n: usize, x: &mut [f64]) {
         x[i] = s / l[i * n + i];
     }
 }
+
+/// In-place L'DL factorisation of a joint-space matrix with the kinematic tree's sparsity
+/// (Featherstone's LTDL, as MuJoCo's mj_factorM): entry (k, i) is non-zero only when dof i is an
+/// ancestor of dof k. On return the diagonal holds D and the strict lower part L (unit diagonal
+/// implied); entries that are not ancestor pairs are left untouched. Cost O(sum of depth^2).
+pub fn factor_tree(m: &Model, h: &mut [f64]) -> bool {
+    let n = m.nv;
+    for k in (0..n).rev() {
+        let hkk = h[k * n + k];
+        if !(hkk > 0.0) {
+            return false;
+        }
+        let mut i = m.dof_parent[k];
+        while i != NONE {
+            let a = h[k * n + i] / hkk;
+            let mut j = i;
+            while j != NONE {
+                h[i * n + j] -= a * h[k * n + j];
+                j = m.dof_parent[j];
+            }
+            h[k * n + i] = a;
+            i = m.dof_parent[i];
+        }
+    }
+    true
+}
+
+/// Solve M x = b in place with a factor from `factor_tree`.
+pub fn solve_tree(m: &Model, h: &[f64], x: &mut [f64]) {
+    let n = m.nv;
+    for k in (0..n).rev() {
+        let xk = x[k];
+        let mut i = m.dof_parent[k];
+        while i != NONE {
+            x[i] -= h[k * n + i] * xk;
+            i = m.dof_parent[i];
+        }
+    }
+    for k in 0..n {
+        x[k] /= h[k * n + k];
+    }
+    for k in 0..n {
+        let mut i = m.dof_parent[k];
+        let mut s = x[k];
+        while i != NONE {
+            s -= h[k * n + i] * x[i];
+            i = m.dof_parent[i];
+        }
+        x[k] = s;
+    }
+}

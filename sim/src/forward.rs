@@ -17,12 +17,12 @@ pub fn forward(m: &Model, d: &mut Data) {
     dynamics::actuation(m, d);
     let nv = m.nv;
     d.qld.copy_from_slice(&d.qm);
-    let ok = dynamics::cholesky(&mut d.qld, nv);
+    let ok = dynamics::factor_tree(m, &mut d.qld);
     for k in 0..nv {
         d.qacc_smooth[k] = d.qfrc_applied[k] + d.qfrc_actuator[k] + d.qfrc_passive[k] - d.qfrc_bias[k];
     }
     if ok {
-        dynamics::cholesky_solve(&d.qld, nv, &mut d.qacc_smooth);
+        dynamics::solve_tree(m, &d.qld, &mut d.qacc_smooth);
     } else {
         d.qacc_smooth.iter_mut().for_each(|x| *x = f64::NAN);
     }

@@ -3,7 +3,7 @@
 //! After an RK4 step the derived quantities in `Data` are those of the last stage, as in MuJoCo.
 
 use crate::data::Data;
-use crate::dynamics::{cholesky, cholesky_solve};
+use crate::dynamics::{factor_tree, solve_tree};
 use crate::forward::forward;
 use crate::model::{Integrator, JointKind, Model};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -51,8 +51,8 @@ fn euler(m: &Model, d: &mut Data) {
             s.h[k * nv + k] += h * m.dof_damping[k];
             s.nv_a[k] = d.qfrc_applied[k] + d.qfrc_actuator[k] + d.qfrc_passive[k] - d.qfrc_bias[k] + d.qfrc_constraint[k];
         }
-        if cholesky(&mut s.h, nv) {
-            cholesky_solve(&s.h, nv, &mut s.nv_a);
+        if factor_tree(m, &mut s.h) {
+            solve_tree(m, &s.h, &mut s.nv_a);
             d.qacc.copy_from_slice(&s.nv_a);
         }
     }

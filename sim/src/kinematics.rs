@@ -55,7 +55,11 @@ pub fn positions(m: &Model, d: &mut Data) {
         d.xmat[n] = rot;
         let c = pos + rot * l.com;
         d.xipos[n] = c;
-        d.linert[n] = SpatialInertia::from_com(l.mass, &c, &(rot * l.inertia * rot.transpose()));
+        d.linert[n] = if l.mass > 0.0 {
+            SpatialInertia::from_com(l.mass, &c, &(rot * l.inertia * rot.transpose()))
+        } else {
+            SpatialInertia::default()
+        };
     }
     for (g, geom) in m.geoms.iter().enumerate() {
         let (p, r) = (d.xpos[geom.link], d.xmat[geom.link]);

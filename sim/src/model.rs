@@ -155,6 +155,8 @@ pub struct Geom {
     pub priority: i32,
     pub contype: u32,
     pub conaffinity: u32,
+    /// Bounding-sphere radius about the geom's centre (infinite for planes).
+    pub rbound: f64,
 }
 
 /// Contact parameters of a geom pair, mixed as MuJoCo mixes them.
@@ -491,6 +493,6 @@ fn geom_from_spec(s: &GeomSpec, link: usize, body: usize, shape: Shape, local: I
     Geom {
         name: s.name.clone(), link, body, shape, local, friction: s.friction, condim: s.condim, margin: s.margin,
         gap: s.gap, solref: s.solref, solimp: s.solimp, solmix: s.solmix, priority: s.priority,
-        contype: s.contype, conaffinity: s.conaffinity,
+        contype: s.contype, conaffinity: s.conaffinity, rbound: crate::collision::bound_radius(&shape),
     }
 }
