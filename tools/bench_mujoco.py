@@ -15,25 +15,30 @@ from common import make, versions
 
 
 def bench(env_id, steps, seed):
+    """Step the Gymnasium env (its own termination and TimeLimit decide the resets) and count
+    only the time spent inside mujoco.mj_step."""
     env, u = make(env_id)
-    m, d = u.model, u.data
-    rng = np.random.default_rng(seed)
-    low, high = env.action_space.low.astype(float), env.action_space.high.astype(float)
-    env.reset(seed=seed)
-    inside = 0.0
-    t_ep = 0
-    resets = 0
-    for _ in range(steps):
-        d.ctrl[:] = rng.uniform(low, high)
+    inside = [0.0]
+    real_step = mujoco.mj_step
+
+    def timed_step(*args, **kwargs):
         t0 = time.perf_counter()
-        mujoco.mj_step(m, d, nstep=u.frame_skip)
-        inside += time.perf_counter() - t0
-        t_ep += 1
-        if (hasattr(u, "terminated") and u.terminated) or (not hasattr(u, "terminated") and not u.is_healthy) or t_ep >= 1000:
-            env.reset()
-            t_ep = 0
-            resets += 1
-    return {"env": env_id, "env_steps_per_s": steps / inside, "steps": steps, "seconds_in_mj_step": inside,
+        real_step(*args, **kwargs)
+        inside[0] += time.perf_counter() - t0
+
+    mujoco.mj_step = timed_step
+    try:
+        env.action_space.seed(seed)
+        env.reset(seed=seed)
+        resets = 0
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+            if terminated or truncated:
+                env.reset()
+                resets += 1
+    finally:
+        mujoco.mj_step = real_step
+    return {"env": env_id, "env_steps_per_s": steps / inside[0], "steps": steps, "seconds_in_mj_step": inside[0],
             "resets": resets, "frame_skip": u.frame_skip, **versions()}
 
 
