@@ -62,6 +62,7 @@ impl AntParams {
 }
 
 /// The Ant task.
+#[derive(Clone)]
 pub struct Ant {
     id: String,
     version: Version,
@@ -266,5 +267,8 @@ impl Env for Ant {
     }
     fn elapsed_steps(&self) -> usize {
         self.base.elapsed()
+    }
+    fn clone_box(&self) -> Box<dyn Env> {
+        Box::new(self.clone())
     }
 }

@@ -112,6 +112,9 @@ pub trait Env: Send {
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError>;
     /// Steps taken in the current episode.
     fn elapsed_steps(&self) -> usize;
+    /// A copy of this env (same parameters and state) sharing the compiled model, for building
+    /// many instances cheaply: a vectorised env keeps one model in memory and cache.
+    fn clone_box(&self) -> Box<dyn Env>;
 }
 
 /// Check an action's length and finiteness.

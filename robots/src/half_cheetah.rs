@@ -44,6 +44,7 @@ impl Default for HalfCheetahParams {
 }
 
 /// The HalfCheetah task.
+#[derive(Clone)]
 pub struct HalfCheetah {
     id: String,
     version: Version,
@@ -159,5 +160,8 @@ impl Env for HalfCheetah {
     }
     fn elapsed_steps(&self) -> usize {
         self.base.elapsed()
+    }
+    fn clone_box(&self) -> Box<dyn Env> {
+        Box::new(self.clone())
     }
 }

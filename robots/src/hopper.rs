@@ -52,6 +52,7 @@ impl Default for HopperParams {
 }
 
 /// The Hopper task.
+#[derive(Clone)]
 pub struct Hopper {
     id: String,
     version: Version,
@@ -196,5 +197,8 @@ impl Env for Hopper {
     }
     fn elapsed_steps(&self) -> usize {
         self.base.elapsed()
+    }
+    fn clone_box(&self) -> Box<dyn Env> {
+        Box::new(self.clone())
     }
 }

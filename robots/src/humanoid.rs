@@ -7,7 +7,7 @@
 //! | obs | qpos[2..] (22), qvel (23), cinert (10/body), cvel (6/body), qfrc_actuator, cfrc_ext (6/body) |
 //! | dims | v4: all 14 bodies and all 23 dofs: 376; v5: bodies 1.. and dofs 6..: 348, each part switchable |
 //! | reward | forward_reward_weight * dx/dt of the mass centre + healthy_reward - ctrl_cost_weight*|ctrl|^2 (- v5 contact cost) |
-//! | contact cost (v5) | clip(contact_cost_weight * sum(cfrc_ext^2), contact_cost_range) |
+//! | contact cost (v5; v4 only with our extension key `contact_cost_weight`, default 0) | clip(contact_cost_weight * sum(cfrc_ext^2), contact_cost_range) |
 //! | healthy | healthy_z_range.0 < qpos[2] < healthy_z_range.1 (open) |
 //! | reset | qpos0 + U(-s, s), U(-s, s) velocities, s = reset_noise_scale |
 //!
@@ -65,6 +65,7 @@ impl Default for HumanoidParams {
 }
 
 /// The Humanoid task.
+#[derive(Clone)]
 pub struct Humanoid {
     id: String,
     version: Version,
@@ -90,6 +91,12 @@ impl Humanoid {
         p.reset_noise_scale = k.f64("reset_noise_scale", d.reset_noise_scale)?;
         p.exclude_current_positions_from_observation =
             k.bool("exclude_current_positions_from_observation", d.exclude_current_positions_from_observation)?;
+        if version == Version::V4 {
+            // Not Gymnasium's v4 keys: our extension so that Humanoid-v3 (v4 plus a contact cost)
+            // is `Humanoid-v4` with {"contact_cost_weight": 5e-7}. Default 0 keeps v4 as it is.
+            p.contact_cost_weight = k.f64("contact_cost_weight", 0.0)?;
+            p.contact_cost_range = k.range("contact_cost_range", d.contact_cost_range)?;
+        }
         if version == Version::V5 {
             xml = k.string("xml_file")?;
             k.ignore("default_camera_config");
@@ -146,12 +153,11 @@ impl Humanoid {
         };
         // Gymnasium charges data.ctrl, which holds the action as given (MuJoCo clamps internally).
         let ctrl_cost = self.p.ctrl_cost_weight * action.iter().map(|a| a * a).sum::<f64>();
-        let contact_cost = match self.version {
-            Version::V4 => 0.0,
-            Version::V5 => {
-                let s: f64 = self.cfrc_ext.iter().flatten().map(|x| x * x).sum();
-                (self.p.contact_cost_weight * s).clamp(self.p.contact_cost_range.0, self.p.contact_cost_range.1)
-            }
+        let contact_cost = if self.p.contact_cost_weight == 0.0 {
+            0.0
+        } else {
+            let s: f64 = self.cfrc_ext.iter().flatten().map(|x| x * x).sum();
+            (self.p.contact_cost_weight * s).clamp(self.p.contact_cost_range.0, self.p.contact_cost_range.1)
         };
         let reward = forward_reward + healthy_reward - ctrl_cost - contact_cost;
         let mut info = Info::default();
@@ -292,5 +298,8 @@ impl Env for Humanoid {
     }
     fn elapsed_steps(&self) -> usize {
         self.base.elapsed()
+    }
+    fn clone_box(&self) -> Box<dyn Env> {
+        Box::new(self.clone())
     }
 }

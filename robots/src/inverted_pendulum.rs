@@ -37,6 +37,7 @@ impl Default for InvertedPendulumParams {
 pub const MAX_POLE_ANGLE: f64 = 0.2;
 
 /// The InvertedPendulum task.
+#[derive(Clone)]
 pub struct InvertedPendulum {
     id: String,
     version: Version,
@@ -141,5 +142,8 @@ impl Env for InvertedPendulum {
     }
     fn elapsed_steps(&self) -> usize {
         self.base.elapsed()
+    }
+    fn clone_box(&self) -> Box<dyn Env> {
+        Box::new(self.clone())
     }
 }

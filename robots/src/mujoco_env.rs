@@ -13,7 +13,8 @@ use std::sync::Arc;
 pub const MAX_ABS_QPOS: f64 = 1e6;
 pub const MAX_ABS_QVEL: f64 = 1e5;
 
-/// Model, state and bookkeeping of one task instance.
+/// Model, state and bookkeeping of one task instance. Cloning shares the model.
+#[derive(Clone)]
 pub struct MujocoEnv {
     pub model: Arc<Model>,
     pub data: Data,

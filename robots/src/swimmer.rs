@@ -44,6 +44,7 @@ impl Default for SwimmerParams {
 }
 
 /// The Swimmer task.
+#[derive(Clone)]
 pub struct Swimmer {
     id: String,
     version: Version,
@@ -175,5 +176,8 @@ impl Env for Swimmer {
     }
     fn elapsed_steps(&self) -> usize {
         self.base.elapsed()
+    }
+    fn clone_box(&self) -> Box<dyn Env> {
+        Box::new(self.clone())
     }
 }

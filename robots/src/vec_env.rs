@@ -107,7 +107,15 @@ impl VecEnvBuilder {
             )),
             None => self.pool,
         };
-        let envs = (0..self.num_envs).map(|_| crate::make(&self.id, &self.kwargs)).collect::<Result<Vec<_>, _>>()?;
+        // One model for all instances: build one env, clone the rest (they share its Arc<Model>).
+        let mut envs = Vec::with_capacity(self.num_envs);
+        if self.num_envs > 0 {
+            let first = crate::make(&self.id, &self.kwargs)?;
+            for _ in 1..self.num_envs {
+                envs.push(first.clone_box());
+            }
+            envs.insert(0, first);
+        }
         VecEnv::with_pool(envs, pool)
     }
 }

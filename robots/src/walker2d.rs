@@ -55,6 +55,7 @@ impl Default for Walker2dParams {
 }
 
 /// The Walker2d task.
+#[derive(Clone)]
 pub struct Walker2d {
     id: String,
     version: Version,
@@ -202,5 +203,8 @@ impl Env for Walker2d {
     }
     fn elapsed_steps(&self) -> usize {
         self.base.elapsed()
+    }
+    fn clone_box(&self) -> Box<dyn Env> {
+        Box::new(self.clone())
     }
 }
