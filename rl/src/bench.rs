@@ -46,7 +46,7 @@ fn sim(id: &str, steps: usize, k: usize, threads: usize, as_json: bool) -> Resul
     venv.reset(Some(0));
     let rss_per_env = rss0.zip(rss_bytes()).map(|(a, b)| b.saturating_sub(a) as f64 / k as f64);
     let space = venv.action_space().clone();
-    let mut rng = crate::util::rng(1000);
+    let mut rng = rl::util::rng(1000);
     let mut actions = vec![0.0; k * space.dim()];
     let per = steps.div_ceil(k);
     let t0 = std::time::Instant::now();
@@ -72,7 +72,7 @@ fn sim(id: &str, steps: usize, k: usize, threads: usize, as_json: bool) -> Resul
     Ok(())
 }
 
-/// `crate::util::uniform_action` into a buffer: uniform in the space, U(-1, 1) where unbounded.
+/// `rl::util::uniform_action` into a buffer: uniform in the space, U(-1, 1) where unbounded.
 fn uniform_action_into(rng: &mut impl Rng, space: &robots::BoxSpace, out: &mut [f64]) {
     for ((o, &lo), &hi) in out.iter_mut().zip(&space.low).zip(&space.high) {
         *o = if lo.is_finite() && hi.is_finite() && hi > lo { rng.random_range(lo..hi) } else { rng.random_range(-1.0..1.0) };

@@ -4,7 +4,7 @@ use anyhow::Result;
 use serde_json::json;
 
 pub fn run(id: &str, kwargs: &str, as_json: bool) -> Result<()> {
-    let kwargs = crate::util::parse_kwargs(kwargs)?;
+    let kwargs = rl::util::parse_kwargs(kwargs)?;
     let env = robots::make(id, &kwargs)?;
     let m = env.model();
     let bodies: Vec<_> = m

@@ -8,7 +8,7 @@ use std::io::Write;
 mod bench;
 mod describe;
 mod replay;
-mod util;
+use rl::util;
 
 #[derive(Parser)]
 #[command(name = "rl", version, about = "MuJoCo locomotion tasks in pure Rust: simulate, replay, benchmark")]
@@ -36,6 +36,10 @@ enum Cmd {
     },
     /// Replay a MuJoCo trace (mujoco-trace/1) through our env.
     Replay(replay::ReplayArgs),
+    /// Train a policy (the paper's `otr` or `sac`); writes DIR/metrics.csv, DIR/policy.safetensors, DIR/best.safetensors.
+    Train(TrainArgs),
+    /// Evaluate a run's policy or any policy file in the export format.
+    Eval(EvalArgs),
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -46,16 +50,162 @@ enum Cmd {
 fn main() {
     let cli = Cli::parse();
     let result = match cli.cmd {
-        None => main_job(),
+        None => train(TrainArgs {
+            env: None, algo: None, steps: None, seed: None, out: None, config: None, envs: None,
+            start_steps: None, update_after: None, eval_every: None, print_config: false, quiet: false,
+        }),
         Some(Cmd::Envs { json }) => envs(json),
         Some(Cmd::Describe { env, kwargs, json }) => describe::run(&env, &kwargs, json),
         Some(Cmd::Replay(a)) => replay::run(a),
         Some(Cmd::Bench { what }) => bench::run(what),
+        Some(Cmd::Train(a)) => train(a),
+        Some(Cmd::Eval(a)) => eval(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
+}
+
+#[derive(clap::Args)]
+struct TrainArgs {
+    /// Env id (default from the configuration: Hopper-v4).
+    #[arg(long)]
+    env: Option<String>,
+    /// otr | sac
+    #[arg(long)]
+    algo: Option<String>,
+    /// Total env steps.
+    #[arg(long)]
+    steps: Option<usize>,
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output directory (default runs/<date>-<algo>-<env>/).
+    #[arg(long)]
+    out: Option<std::path::PathBuf>,
+    /// A TOML file laid over the embedded default configuration (same keys as `rl train --print-config`).
+    #[arg(long)]
+    config: Option<String>,
+    /// Vectorised env instances.
+    #[arg(long)]
+    envs: Option<usize>,
+    /// Uniform random actions for this many initial env steps.
+    #[arg(long)]
+    start_steps: Option<usize>,
+    /// No gradient step before this many env steps.
+    #[arg(long)]
+    update_after: Option<usize>,
+    /// Evaluate every this many env steps.
+    #[arg(long)]
+    eval_every: Option<usize>,
+    /// Print the effective configuration (TOML) and exit.
+    #[arg(long)]
+    print_config: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(clap::Args)]
+struct EvalArgs {
+    /// A run directory (uses DIR/policy.safetensors and DIR/config.toml).
+    #[arg(long)]
+    run: Option<std::path::PathBuf>,
+    /// A policy file in the export format.
+    #[arg(long)]
+    policy: Option<std::path::PathBuf>,
+    #[arg(long)]
+    env: Option<String>,
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long)]
+    json: bool,
+}
+
+fn train_config(a: &TrainArgs) -> Result<rl::config::TrainConfig> {
+    let mut cfg = match &a.config {
+        Some(p) => rl::config::TrainConfig::from_file(p)?,
+        None => rl::config::TrainConfig::default_config(),
+    };
+    if let Some(v) = &a.env { cfg.env = v.clone(); }
+    if let Some(v) = &a.algo { cfg.algo = v.clone(); }
+    if let Some(v) = a.steps { cfg.steps = v; }
+    if let Some(v) = a.seed { cfg.seed = v; }
+    if let Some(v) = a.envs { cfg.envs = v; }
+    if let Some(v) = a.start_steps { cfg.start_steps = v; }
+    if let Some(v) = a.update_after { cfg.update_after = v; }
+    if let Some(v) = a.eval_every { cfg.eval_every = v; }
+    cfg.validate()?;
+    robots::make(&cfg.env, &cfg.env_kwargs)?;
+    Ok(cfg)
+}
+
+fn train(a: TrainArgs) -> Result<()> {
+    let cfg = train_config(&a)?;
+    if a.print_config {
+        print!("{}", cfg.to_toml());
+        return Ok(());
+    }
+    let out = a.out.clone().unwrap_or_else(|| rl::train::default_run_dir(&cfg));
+    println!("rl train: {} on {} for {} env steps (seed {}), into {}/", cfg.algo, cfg.env, cfg.steps, cfg.seed, out.display());
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let s2 = stop.clone();
+    let _ = ctrlc::set_handler(move || {
+        eprintln!("\ninterrupted: finishing the current step, evaluating and saving before exit");
+        s2.store(true, std::sync::atomic::Ordering::SeqCst);
+    });
+    let summary = rl::train::run(&cfg, &out, &rl::train::RunOptions { progress: !a.quiet }, stop)?;
+    println!(
+        "done: {} steps, last eval {}, best {}{}",
+        summary.steps,
+        summary.last_eval.map_or("-".into(), |(m, s)| format!("{m:.1} ± {s:.1}")),
+        summary.best_eval.map_or("-".into(), |b| format!("{b:.1}")),
+        if summary.dropped_unstable > 0 { format!(", {} unstable transitions kept out of the buffer", summary.dropped_unstable) } else { String::new() }
+    );
+    if summary.interrupted {
+        std::process::exit(130);
+    }
+    Ok(())
+}
+
+fn eval(a: EvalArgs) -> Result<()> {
+    let (policy_path, env) = match (&a.run, &a.policy) {
+        (Some(dir), None) => {
+            let cfg = rl::config::TrainConfig::from_file(&dir.join("config.toml").display().to_string())?;
+            (dir.join("policy.safetensors"), a.env.clone().unwrap_or(cfg.env))
+        }
+        (None, Some(p)) => (p.clone(), a.env.clone().ok_or_else(|| anyhow::anyhow!("--policy needs --env"))?),
+        _ => bail!("give exactly one of --run DIR or --policy FILE"),
+    };
+    let policy = rl::export::ExportedPolicy::load(&policy_path)?;
+    let mut e = robots::make_default(&env)?;
+    if e.obs_dim() != policy.obs_dim() || e.action_dim() != policy.act_dim() {
+        bail!("{}: policy maps {} observations to {} actions, {env} has {} and {}", policy_path.display(), policy.obs_dim(), policy.act_dim(), e.obs_dim(), e.action_dim());
+    }
+    let mut returns = Vec::new();
+    for ep in 0..a.episodes {
+        let (mut obs, _) = e.reset(Some(a.seed + ep as u64));
+        let mut ret = 0.0;
+        loop {
+            let s = e.step(&policy.act(&obs))?;
+            ret += s.reward;
+            obs = s.obs;
+            if s.terminated || s.truncated {
+                break;
+            }
+        }
+        returns.push(ret);
+    }
+    let mean = returns.iter().sum::<f64>() / returns.len() as f64;
+    let std = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / returns.len() as f64).sqrt();
+    if a.json {
+        println!("{}", serde_json::json!({"env": env, "episodes": a.episodes, "mean_return": mean, "std_return": std, "returns": returns}));
+    } else {
+        println!("{env}: {} episodes, mean return {mean:.2} ± {std:.2}", a.episodes);
+    }
+    Ok(())
 }
 
 fn envs(json: bool) -> Result<()> {
@@ -67,45 +217,6 @@ fn envs(json: bool) -> Result<()> {
         } else {
             writeln!(out, "{id:<16} obs {:>4}  action {:>3}  dt {}", env.obs_dim(), env.action_dim(), env.dt())?;
         }
-    }
-    Ok(())
-}
-
-/// The default job before training exists: list the envs, then roll out Hopper-v4 with random
-/// actions for a few episodes and summarise.
-fn main_job() -> Result<()> {
-    println!("rl: no subcommand given; the learner is not built yet, so the main job lists the envs");
-    println!("and rolls out Hopper-v4 with uniform random actions (see `rl --help`).\n");
-    envs(false)?;
-    let mut env = robots::make_default("Hopper-v4")?;
-    let space = env.action_space();
-    let mut rng = util::rng(0);
-    let t0 = std::time::Instant::now();
-    let (mut returns, mut lengths) = (Vec::new(), Vec::new());
-    for ep in 0..10u64 {
-        env.reset(Some(ep));
-        let (mut ret, mut len) = (0.0, 0);
-        loop {
-            let a = util::uniform_action(&mut rng, &space);
-            let s = env.step(&a)?;
-            ret += s.reward;
-            len += 1;
-            if s.terminated || s.truncated {
-                break;
-            }
-        }
-        returns.push(ret);
-        lengths.push(len);
-    }
-    let steps: usize = lengths.iter().sum();
-    let secs = t0.elapsed().as_secs_f64();
-    let mean = returns.iter().sum::<f64>() / returns.len() as f64;
-    println!("\nHopper-v4, 10 episodes of random actions (seeds 0..9):");
-    println!("  mean return {mean:.2}, returns {:?}", returns.iter().map(|r| (r * 100.0).round() / 100.0).collect::<Vec<_>>());
-    println!("  episode lengths {lengths:?}");
-    println!("  {steps} env steps in {secs:.3} s ({:.0} env steps/s, one thread)", steps as f64 / secs);
-    if !mean.is_finite() {
-        bail!("non-finite return");
     }
     Ok(())
 }

@@ -42,7 +42,7 @@ pub fn run(a: ReplayArgs) -> Result<()> {
         text.push('\n');
     }
     match &a.out {
-        Some(p) => crate::util::write_atomic(p, text.as_bytes())?,
+        Some(p) => rl::util::write_atomic(p, text.as_bytes())?,
         None => {
             use std::io::Write;
             std::io::stdout().lock().write_all(text.as_bytes())?;

@@ -1,0 +1,96 @@
+//! Criterion benches of the learner's dominant matrix products: one 256 -> 256 dense layer over
+//! 12,800 rows (256 states x 50 sampled actions), PyTorch layout (W is [out, in]), per GEMM
+//! backend of `rl::nn::sgemm` and thread count: forward `Y = X W^T`, backward `dX = dY W` and
+//! `dW = dY^T X`. Throughput is in FLOPs (2 * 12800 * 256 * 256 per product), so criterion's
+//! "Gelem/s" reads as GFLOP/s. The `layer` group times the whole `Linear` forward (with bias
+//! and ReLU) plus backward (dW, db, dX) on the default backend.
+//! After the criterion groups, a best-of-repetitions JSON summary per backend and thread count
+//! (`rl::nn::bench_products`) is printed for comparison with `python tools/bench_numpy_sgemm.py`.
+
+use std::time::Duration;
+
+use criterion::{criterion_group, BenchmarkId, Criterion, Throughput};
+use rand::{Rng, SeedableRng};
+use rl::nn::{sgemm, Activation, Backend, GemmConfig, GradMode, Linear, MatMut, MatRef};
+
+const ROWS: usize = 256 * 50;
+const WIDTH: usize = 256;
+const FLOPS: u64 = 2 * (ROWS * WIDTH * WIDTH) as u64;
+
+fn random(n: usize, rng: &mut impl Rng) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+}
+
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap()
+}
+
+fn products(c: &mut Criterion) {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0);
+    let (x, w, dy) = (random(ROWS * WIDTH, &mut rng), random(WIDTH * WIDTH, &mut rng), random(ROWS * WIDTH, &mut rng));
+    let (mut y, mut dx, mut dw) = (vec![0.0; ROWS * WIDTH], vec![0.0; ROWS * WIDTH], vec![0.0; WIDTH * WIDTH]);
+    let mut group = c.benchmark_group("sgemm_12800x256x256");
+    group.throughput(Throughput::Elements(FLOPS)).sample_size(20).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
+    for backend in [Backend::Gemm, Backend::MatrixMultiply] {
+        for threads in [1, 2] {
+            let cfg = GemmConfig { backend, threads };
+            let pool = pool(threads);
+            let id = |op: &str| BenchmarkId::new(op, format!("{}/{threads}t", backend.name()));
+            group.bench_function(id("forward_xwt"), |b| {
+                pool.install(|| b.iter(|| sgemm(cfg, 1.0, MatRef::new(&x, ROWS, WIDTH), MatRef::new(&w, WIDTH, WIDTH).t(), 0.0, MatMut::new(&mut y, ROWS, WIDTH))))
+            });
+            group.bench_function(id("backward_dx_dyw"), |b| {
+                pool.install(|| b.iter(|| sgemm(cfg, 1.0, MatRef::new(&dy, ROWS, WIDTH), MatRef::new(&w, WIDTH, WIDTH), 0.0, MatMut::new(&mut dx, ROWS, WIDTH))))
+            });
+            group.bench_function(id("backward_dw_dytx"), |b| {
+                pool.install(|| b.iter(|| sgemm(cfg, 1.0, MatRef::new(&dy, ROWS, WIDTH).t(), MatRef::new(&x, ROWS, WIDTH), 0.0, MatMut::new(&mut dw, WIDTH, WIDTH))))
+            });
+        }
+    }
+    group.finish();
+}
+
+fn layer(c: &mut Criterion) {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let lin = Linear { fan_in: WIDTH, fan_out: WIDTH, offset: 0 };
+    let params = random(lin.n_params(), &mut rng);
+    let mut grads = vec![0.0; lin.n_params()];
+    let (x, dz) = (random(ROWS * WIDTH, &mut rng), random(ROWS * WIDTH, &mut rng));
+    let (mut y, mut dx) = (vec![0.0; ROWS * WIDTH], vec![0.0; ROWS * WIDTH]);
+    let mut group = c.benchmark_group("linear_12800x256x256_fwd_bwd");
+    group.throughput(Throughput::Elements(3 * FLOPS)).sample_size(15).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
+    for threads in [1, 2] {
+        let cfg = GemmConfig::with_threads(threads);
+        let pool = pool(threads);
+        group.bench_function(BenchmarkId::new("relu_layer", format!("{}/{threads}t", cfg.backend.name())), |b| {
+            pool.install(|| {
+                b.iter(|| {
+                    let xm = MatRef::new(&x, ROWS, WIDTH);
+                    lin.forward(cfg, &params, xm, &mut y, Activation::Relu);
+                    lin.backward_params(cfg, xm, &dz, &mut grads, GradMode::Overwrite);
+                    lin.backward_input(cfg, &params, ROWS, &dz, &mut dx);
+                })
+            })
+        });
+    }
+    group.finish();
+}
+
+/// Best-of-15 GFLOP/s per backend and thread count, interleaving the products.
+fn summary() {
+    for threads in [1, 2] {
+        for backend in [Backend::Gemm, Backend::MatrixMultiply] {
+            println!("best-of {}", rl::nn::bench_products(backend, threads, 15));
+        }
+    }
+}
+
+criterion_group!(benches, products, layer);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    if std::env::args().any(|a| a == "--bench") {
+        summary(); // not under `cargo test --benches`
+    }
+}

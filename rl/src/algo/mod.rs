@@ -1,0 +1,76 @@
+//! Off-policy algorithms over the shared pieces: the twin Q networks with Polyak targets
+//! ([`TwinQ`]), the squashed Gaussian policy ([`crate::policy`]) and the replay buffer's batches.
+//! One algorithm per file: [`otr`] (the paper's off-policy trust region) and [`sac`].
+
+pub mod otr;
+pub mod sac;
+
+use crate::nn::{Activation, Adam, AdamConfig, GradMode, Mlp, MlpWorkspace};
+use rand::Rng;
+
+/// Twin Q networks Q_phi1, Q_phi2 (input [obs, action], output 1) with Polyak-averaged targets.
+#[derive(Clone)]
+pub struct TwinQ {
+    pub q: [Mlp; 2],
+    pub target: [Mlp; 2],
+    pub opt: [Adam; 2],
+}
+
+impl TwinQ {
+    pub fn new(obs_dim: usize, act_dim: usize, hidden: &[usize], lr: f32, rng: &mut impl Rng) -> Self {
+        let mut sizes = vec![obs_dim + act_dim];
+        sizes.extend_from_slice(hidden);
+        sizes.push(1);
+        let q1 = Mlp::new(&sizes, Activation::Relu, Activation::Identity, rng);
+        let q2 = Mlp::new(&sizes, Activation::Relu, Activation::Identity, rng);
+        let n = q1.n_params();
+        TwinQ {
+            target: [q1.clone(), q2.clone()],
+            q: [q1, q2],
+            opt: [Adam::new(n, AdamConfig::with_lr(lr)), Adam::new(n, AdamConfig::with_lr(lr))],
+        }
+    }
+
+    /// A workspace for `rows` (state, action) rows over at most `states` states.
+    pub fn workspace(&self, rows: usize, states: usize) -> MlpWorkspace {
+        MlpWorkspace::new_split(&self.q[0], rows, states)
+    }
+
+    /// One regression step of both Q networks towards `y` on (obs, act) rows: loss
+    /// 1/2 mean (Q - y)^2 (eq. 25, gradient eq. 27). Returns the mean of the two losses.
+    pub fn regress(&mut self, ws: &mut MlpWorkspace, obs: &[f32], act: &[f32], y: &[f32], d_out: &mut [f32]) -> f32 {
+        let b = y.len();
+        let mut loss = 0.0;
+        for i in 0..2 {
+            let q = self.q[i].forward_split(ws, obs, act, 1);
+            for r in 0..b {
+                let e = q[r] - y[r];
+                loss += 0.5 * e * e / b as f32;
+                d_out[r] = e / b as f32;
+            }
+            self.q[i].backward(ws, &d_out[..b], GradMode::Overwrite);
+            let (p, g) = self.q[i].params_and_grads_mut();
+            self.opt[i].step(p, g);
+        }
+        loss / 2.0
+    }
+
+    /// target <- beta target + (1 - beta) q.
+    pub fn polyak(&mut self, beta: f32) {
+        for i in 0..2 {
+            let (t, q) = (&mut self.target[i], &self.q[i]);
+            t.polyak_from(q, beta);
+        }
+    }
+}
+
+/// What an update reports (written to metrics.csv).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct UpdateStats {
+    pub q_loss: f32,
+    pub pi_loss: f32,
+    /// The trust-region scale C (otr) or the entropy coefficient alpha (sac).
+    pub scale: f32,
+    pub mean_log_std: f32,
+    pub mean_q: f32,
+}

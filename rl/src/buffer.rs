@@ -1,0 +1,355 @@
+//! The replay buffer: capacity 10^6 transitions, stored compactly.
+//!
+//! Observations are stored once, as f32: a transition's next observation is the observation of
+//! the following transition of the same env instance, so the buffer keeps one ring per instance
+//! of the vectorised env. Only where an episode ended (the next stored observation belongs to a
+//! new episode) is the final observation kept separately, in a side table. Bytes per transition:
+//! 4 * (obs_dim + act_dim) + 4 (reward) + 1 (flags), plus the side table's share (see
+//! [`ReplayBuffer::bytes_per_transition`]); Humanoid's 10^6 transitions take about 1.6 GB.
+//!
+//! Non-finite values are refused with an error: a NaN never enters the buffer silently.
+
+use rand::Rng;
+use std::collections::HashMap;
+
+const TERMINATED: u8 = 1;
+const ENDED: u8 = 2;
+
+/// One sampled minibatch, row-major.
+#[derive(Debug, Clone, Default)]
+pub struct Batch {
+    pub obs: Vec<f32>,
+    pub act: Vec<f32>,
+    pub rew: Vec<f32>,
+    pub next_obs: Vec<f32>,
+    /// 1.0 where the episode terminated (no bootstrap), else 0.0 (truncation still bootstraps).
+    pub done: Vec<f32>,
+}
+
+impl Batch {
+    pub fn new(batch: usize, obs_dim: usize, act_dim: usize) -> Self {
+        Batch {
+            obs: vec![0.0; batch * obs_dim],
+            act: vec![0.0; batch * act_dim],
+            rew: vec![0.0; batch],
+            next_obs: vec![0.0; batch * obs_dim],
+            done: vec![0.0; batch],
+        }
+    }
+}
+
+/// Why a transition was refused.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum BufferError {
+    #[error("transition from env {env} has a non-finite {field}")]
+    NotFinite { env: usize, field: &'static str },
+    #[error("transition has {got} {field} values, expected {want}")]
+    Length { field: &'static str, got: usize, want: usize },
+}
+
+/// One env instance's ring of transitions.
+#[derive(Debug, Clone)]
+struct Ring {
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    rew: Vec<f32>,
+    flags: Vec<u8>,
+    /// Next observation of the newest transition (not yet followed by another).
+    pending_next: Vec<f32>,
+    /// Final observations of transitions that ended an episode, by slot.
+    finals: HashMap<u32, Vec<f32>>,
+    /// Next slot to write and number of valid slots.
+    head: usize,
+    len: usize,
+}
+
+/// A compact replay buffer over K env instances.
+#[derive(Debug, Clone)]
+pub struct ReplayBuffer {
+    obs_dim: usize,
+    act_dim: usize,
+    per_ring: usize,
+    rings: Vec<Ring>,
+}
+
+impl ReplayBuffer {
+    /// `capacity` transitions in total, split evenly over `num_envs` rings.
+    pub fn new(capacity: usize, num_envs: usize, obs_dim: usize, act_dim: usize) -> Self {
+        assert!(capacity >= num_envs && num_envs > 0);
+        let per_ring = capacity / num_envs;
+        let ring = || Ring {
+            obs: Vec::new(),
+            act: Vec::new(),
+            rew: Vec::new(),
+            flags: Vec::new(),
+            pending_next: vec![0.0; obs_dim],
+            finals: HashMap::new(),
+            head: 0,
+            len: 0,
+        };
+        ReplayBuffer { obs_dim, act_dim, per_ring, rings: (0..num_envs).map(|_| ring()).collect() }
+    }
+
+    pub fn len(&self) -> usize {
+        self.rings.iter().map(|r| r.len).sum()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn capacity(&self) -> usize {
+        self.per_ring * self.rings.len()
+    }
+
+    /// Measured storage per stored transition, side table included.
+    pub fn bytes_per_transition(&self) -> f64 {
+        let base = 4 * (self.obs_dim + self.act_dim) + 4 + 1;
+        let n = self.len().max(1);
+        let finals: usize = self.rings.iter().map(|r| r.finals.len()).sum();
+        base as f64 + (finals * (4 * self.obs_dim + 16)) as f64 / n as f64
+    }
+
+    /// Add env `env`'s transition (obs, act, rew, next_obs); `terminated` ends the episode without
+    /// bootstrap, `ended` (terminated or truncated) says the next stored obs starts a new episode.
+    #[allow(clippy::too_many_arguments)]
+    pub fn add(&mut self, env: usize, obs: &[f64], act: &[f64], rew: f64, next_obs: &[f64], terminated: bool, ended: bool) -> Result<(), BufferError> {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        for (field, v, want) in [("obs", obs, od), ("action", act, ad), ("next_obs", next_obs, od)] {
+            if v.len() != want {
+                return Err(BufferError::Length { field, got: v.len(), want });
+            }
+            if v.iter().any(|x| !x.is_finite() || x.abs() > f32::MAX as f64) {
+                return Err(BufferError::NotFinite { env, field });
+            }
+        }
+        if !rew.is_finite() {
+            return Err(BufferError::NotFinite { env, field: "reward" });
+        }
+        let per_ring = self.per_ring;
+        let r = &mut self.rings[env];
+        let slot = r.head;
+        if r.obs.len() < per_ring * od {
+            // Grow lazily up to capacity (memory is committed as transitions arrive).
+            r.obs.resize((slot + 1) * od, 0.0);
+            r.act.resize((slot + 1) * ad, 0.0);
+            r.rew.resize(slot + 1, 0.0);
+            r.flags.resize(slot + 1, 0);
+        }
+        // The previous transition's next obs is this obs unless its episode ended.
+        r.finals.remove(&(slot as u32));
+        for (k, &x) in obs.iter().enumerate() {
+            r.obs[slot * od + k] = x as f32;
+        }
+        for (k, &x) in act.iter().enumerate() {
+            r.act[slot * ad + k] = x as f32;
+        }
+        r.rew[slot] = rew as f32;
+        r.flags[slot] = (if terminated { TERMINATED } else { 0 }) | (if ended { ENDED } else { 0 });
+        if ended {
+            r.finals.insert(slot as u32, next_obs.iter().map(|&x| x as f32).collect());
+        }
+        for (k, &x) in next_obs.iter().enumerate() {
+            r.pending_next[k] = x as f32;
+        }
+        r.head = (slot + 1) % per_ring;
+        r.len = (r.len + 1).min(per_ring);
+        Ok(())
+    }
+
+    /// Fill `out` with `n` transitions sampled uniformly (with replacement).
+    pub fn sample(&self, rng: &mut impl Rng, n: usize, out: &mut Batch) {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let total = self.len();
+        assert!(total > 0, "sampling from an empty buffer");
+        for b in 0..n {
+            // Uniform over all stored transitions: pick a global index and locate its ring.
+            let mut i = rng.random_range(0..total);
+            let mut e = 0;
+            while i >= self.rings[e].len {
+                i -= self.rings[e].len;
+                e += 1;
+            }
+            let r = &self.rings[e];
+            // Oldest valid slot first when the ring has wrapped.
+            let slot = if r.len == self.per_ring { (r.head + i) % self.per_ring } else { i };
+            out.obs[b * od..(b + 1) * od].copy_from_slice(&r.obs[slot * od..(slot + 1) * od]);
+            out.act[b * ad..(b + 1) * ad].copy_from_slice(&r.act[slot * ad..(slot + 1) * ad]);
+            out.rew[b] = r.rew[slot];
+            out.done[b] = if r.flags[slot] & TERMINATED != 0 { 1.0 } else { 0.0 };
+            let next = (slot + 1) % self.per_ring;
+            let newest = next == r.head;
+            let dst = &mut out.next_obs[b * od..(b + 1) * od];
+            if r.flags[slot] & ENDED != 0 {
+                dst.copy_from_slice(&r.finals[&(slot as u32)]);
+            } else if newest {
+                dst.copy_from_slice(&r.pending_next);
+            } else {
+                dst.copy_from_slice(&r.obs[next * od..(next + 1) * od]);
+            }
+        }
+    }
+
+    /// Serialise to bytes (for checkpoints): dims, rings, side tables.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        let put = |out: &mut Vec<u8>, x: u64| out.extend_from_slice(&x.to_le_bytes());
+        put(&mut out, self.obs_dim as u64);
+        put(&mut out, self.act_dim as u64);
+        put(&mut out, self.per_ring as u64);
+        put(&mut out, self.rings.len() as u64);
+        for r in &self.rings {
+            put(&mut out, r.head as u64);
+            put(&mut out, r.len as u64);
+            put(&mut out, r.rew.len() as u64);
+            for v in [&r.obs, &r.act, &r.rew, &r.pending_next] {
+                for x in v.iter() {
+                    out.extend_from_slice(&x.to_le_bytes());
+                }
+            }
+            out.extend_from_slice(&r.flags);
+            let mut keys: Vec<&u32> = r.finals.keys().collect();
+            keys.sort();
+            put(&mut out, keys.len() as u64);
+            for k in keys {
+                put(&mut out, *k as u64);
+                for x in &r.finals[k] {
+                    out.extend_from_slice(&x.to_le_bytes());
+                }
+            }
+        }
+        out
+    }
+
+    /// Inverse of [`ReplayBuffer::to_bytes`].
+    pub fn from_bytes(b: &[u8]) -> Result<Self, String> {
+        let mut c = Cursor { b, pos: 0 };
+        let (od, ad, per_ring, nr) = (c.u64()?, c.u64()?, c.u64()?, c.u64()?);
+        let mut rings = Vec::with_capacity(nr);
+        for _ in 0..nr {
+            let (head, len, stored) = (c.u64()?, c.u64()?, c.u64()?);
+            let obs = c.f32s(stored * od)?;
+            let act = c.f32s(stored * ad)?;
+            let rew = c.f32s(stored)?;
+            let pending_next = c.f32s(od)?;
+            let flags = c.take(stored)?.to_vec();
+            let nf = c.u64()?;
+            let mut finals = HashMap::new();
+            for _ in 0..nf {
+                let k = c.u64()? as u32;
+                finals.insert(k, c.f32s(od)?);
+            }
+            rings.push(Ring { obs, act, rew, flags, pending_next, finals, head, len });
+        }
+        if c.pos != b.len() {
+            return Err("replay buffer data has trailing bytes".into());
+        }
+        Ok(ReplayBuffer { obs_dim: od, act_dim: ad, per_ring, rings })
+    }
+}
+
+/// Little-endian reader over checkpoint bytes.
+struct Cursor<'a> {
+    b: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Cursor<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
+        let s = self.b.get(self.pos..self.pos + n).ok_or("replay buffer data truncated")?;
+        self.pos += n;
+        Ok(s)
+    }
+    fn u64(&mut self) -> Result<usize, String> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()) as usize)
+    }
+    fn f32s(&mut self, n: usize) -> Result<Vec<f32>, String> {
+        Ok(self.take(4 * n)?.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// Two envs, short episodes, a small ring that wraps: every sampled transition must be one
+    /// that was added, with its own next observation.
+    #[test]
+    fn samples_are_added_transitions_with_their_next_obs() {
+        let mut buf = ReplayBuffer::new(40, 2, 3, 1);
+        let mut added = std::collections::HashMap::new();
+        let mut t = [0.0f64; 2];
+        for step in 0..100 {
+            for e in 0..2 {
+                let obs = [e as f64, t[e], step as f64];
+                let ended = step % 7 == 6;
+                let next = [e as f64, t[e] + 1.0, step as f64 + 0.5];
+                buf.add(e, &obs, &[step as f64], step as f64 * 0.1, &next, ended && e == 0, ended).unwrap();
+                added.insert((e, step), (next, ended && e == 0));
+                t[e] = if ended { 100.0 + step as f64 } else { t[e] + 1.0 };
+            }
+        }
+        assert_eq!(buf.len(), 40);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mut batch = Batch::new(64, 3, 1);
+        buf.sample(&mut rng, 64, &mut batch);
+        for b in 0..64 {
+            let e = batch.obs[b * 3] as usize;
+            let step = batch.act[b] as usize;
+            assert!(step >= 80, "old transitions were overwritten: step {step}");
+            let (next, term) = added[&(e, step)];
+            let got: Vec<f64> = batch.next_obs[b * 3..b * 3 + 3].iter().map(|&x| x as f64).collect();
+            // Continuing episodes read the following transition's obs (same values by construction).
+            assert_eq!(got[0], next[0]);
+            assert_eq!(got[1], next[1], "env {e} step {step}");
+            assert_eq!(batch.done[b], if term { 1.0 } else { 0.0 });
+            assert!((batch.rew[b] - step as f32 * 0.1).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn refuses_non_finite_values() {
+        let mut buf = ReplayBuffer::new(10, 1, 2, 1);
+        assert_eq!(buf.add(0, &[0.0, f64::NAN], &[0.0], 0.0, &[0.0, 0.0], false, false), Err(BufferError::NotFinite { env: 0, field: "obs" }));
+        assert_eq!(buf.add(0, &[0.0, 0.0], &[0.0], f64::INFINITY, &[0.0, 0.0], false, false), Err(BufferError::NotFinite { env: 0, field: "reward" }));
+        assert!(buf.add(0, &[0.0], &[0.0], 0.0, &[0.0, 0.0], false, false).is_err());
+        assert!(buf.is_empty());
+    }
+
+    #[test]
+    fn round_trips_through_bytes() {
+        let mut buf = ReplayBuffer::new(20, 2, 2, 2);
+        for s in 0..30 {
+            for e in 0..2 {
+                let x = s as f64 + e as f64 * 0.5;
+                buf.add(e, &[x, -x], &[0.1 * x, 0.2], x, &[x + 1.0, -x - 1.0], s % 5 == 4, s % 5 == 4).unwrap();
+            }
+        }
+        let back = ReplayBuffer::from_bytes(&buf.to_bytes()).unwrap();
+        let mut r1 = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut r2 = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (mut b1, mut b2) = (Batch::new(32, 2, 2), Batch::new(32, 2, 2));
+        buf.sample(&mut r1, 32, &mut b1);
+        back.sample(&mut r2, 32, &mut b2);
+        assert_eq!(b1.obs, b2.obs);
+        assert_eq!(b1.next_obs, b2.next_obs);
+        assert_eq!(b1.done, b2.done);
+        assert!(ReplayBuffer::from_bytes(&buf.to_bytes()[..50]).is_err());
+    }
+
+    #[test]
+    fn humanoid_million_fits_two_gigabytes() {
+        // Humanoid-v4 sizes (376 obs, 17 actions), an episode end every 20 transitions (short
+        // episodes are the worst case for the side table).
+        let mut buf = ReplayBuffer::new(20_000, 2, 376, 17);
+        let obs = vec![0.5; 376];
+        let act = vec![0.1; 17];
+        for s in 0..10_000 {
+            for e in 0..2 {
+                buf.add(e, &obs, &act, 1.0, &obs, s % 20 == 19, s % 20 == 19).unwrap();
+            }
+        }
+        let per = buf.bytes_per_transition();
+        assert!(per * 1e6 <= 2e9, "{per} bytes per transition");
+        assert!(per < 4.0 * 2.0 * 376.0, "no cheaper than storing next_obs twice: {per}");
+    }
+}

@@ -1,0 +1,287 @@
+//! The squashed Gaussian policy of the paper's eqs. (30)-(31): u ~ N(mu(s), sigma(s)^2) per action
+//! coordinate, a = low + (high - low) (tanh(u) + 1) / 2, and its exact log-probability
+//!   log pi(a|s) = log N(u; mu, sigma) - sum_i log(1 - tanh^2 u_i) - sum_i log((high_i - low_i) / 2).
+//! The log-std is either a second head of the network (state-dependent, clamped to
+//! [LOG_STD_MIN, LOG_STD_MAX] as in SAC) or one learned vector (state-independent, the paper
+//! author's code, initialised at -0.5). The deterministic action is the squashed mean.
+//!
+//! Log-probabilities of N samples per state come from mu and sigma in closed form, so the network
+//! runs on the B states only.
+
+use crate::nn::{Activation, Adam, AdamConfig, GradMode, Mlp, MlpWorkspace};
+use rand::Rng;
+
+pub const LOG_STD_MIN: f32 = -20.0;
+pub const LOG_STD_MAX: f32 = 2.0;
+const HALF_LOG_2PI: f32 = 0.918_938_5;
+
+/// How the policy's spread is parameterised.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LogStd {
+    /// A second output head: log sigma(s), clamped.
+    StateDependent,
+    /// One learned vector, initialised at `init`.
+    StateIndependent { init: f32 },
+}
+
+/// log(1 - tanh(u)^2), computed stably as 2 (log 2 - u - softplus(-2u)).
+#[inline]
+pub fn log1m_tanh2(u: f32) -> f32 {
+    let x = -2.0 * u;
+    let softplus = if x > 20.0 { x } else { x.exp().ln_1p() };
+    2.0 * (std::f32::consts::LN_2 - u - softplus)
+}
+
+/// Standard normal sample (Box-Muller).
+#[inline]
+pub fn std_normal(rng: &mut impl Rng) -> f32 {
+    let u1: f32 = 1.0 - rng.random::<f32>();
+    let u2: f32 = rng.random::<f32>();
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f32::consts::PI * u2).cos()
+}
+
+/// The policy network, its optimiser state and the action bounds.
+#[derive(Clone)]
+pub struct SquashedGaussian {
+    pub net: Mlp,
+    pub log_std_mode: LogStd,
+    /// The state-independent log-std vector (unused when state-dependent) and its gradient.
+    pub log_std: Vec<f32>,
+    pub log_std_grad: Vec<f32>,
+    pub low: Vec<f32>,
+    pub high: Vec<f32>,
+    pub act_dim: usize,
+    pub net_opt: Adam,
+    pub log_std_opt: Adam,
+}
+
+/// Per-batch buffers of a policy evaluation.
+pub struct PolicyWorkspace {
+    pub ws: MlpWorkspace,
+    /// [B, act] mean and (clamped) log-std of the last `dist` call.
+    pub mu: Vec<f32>,
+    pub log_sigma: Vec<f32>,
+    /// Whether each log-std lies inside the clamp (gradients pass only there).
+    pub inside: Vec<bool>,
+    /// dL/dmu and dL/dlog_sigma [B, act] accumulated by the algorithm.
+    pub d_mu: Vec<f32>,
+    pub d_log_sigma: Vec<f32>,
+    d_out: Vec<f32>,
+}
+
+impl SquashedGaussian {
+    pub fn new(obs_dim: usize, hidden: &[usize], low: &[f64], high: &[f64], log_std: LogStd, lr: f32, rng: &mut impl Rng) -> Self {
+        let act_dim = low.len();
+        let heads = match log_std {
+            LogStd::StateDependent => 2 * act_dim,
+            LogStd::StateIndependent { .. } => act_dim,
+        };
+        let mut sizes = vec![obs_dim];
+        sizes.extend_from_slice(hidden);
+        sizes.push(heads);
+        let net = Mlp::new(&sizes, Activation::Relu, Activation::Identity, rng);
+        let init = match log_std {
+            LogStd::StateIndependent { init } => init,
+            LogStd::StateDependent => 0.0,
+        };
+        let n = net.n_params();
+        SquashedGaussian {
+            net,
+            log_std_mode: log_std,
+            log_std: vec![init; act_dim],
+            log_std_grad: vec![0.0; act_dim],
+            low: low.iter().map(|&x| x as f32).collect(),
+            high: high.iter().map(|&x| x as f32).collect(),
+            act_dim,
+            net_opt: Adam::new(n, AdamConfig::with_lr(lr)),
+            log_std_opt: Adam::new(act_dim, AdamConfig::with_lr(lr)),
+        }
+    }
+
+    pub fn workspace(&self, max_rows: usize) -> PolicyWorkspace {
+        let n = max_rows * self.act_dim;
+        PolicyWorkspace {
+            ws: MlpWorkspace::new(&self.net, max_rows),
+            mu: vec![0.0; n],
+            log_sigma: vec![0.0; n],
+            inside: vec![true; n],
+            d_mu: vec![0.0; n],
+            d_log_sigma: vec![0.0; n],
+            d_out: vec![0.0; max_rows * self.net.out_dim()],
+        }
+    }
+
+    /// mu and log sigma of `obs` [B, obs_dim] into the workspace; returns B.
+    pub fn dist(&self, pw: &mut PolicyWorkspace, obs: &[f32]) -> usize {
+        let out = self.net.forward(&mut pw.ws, obs);
+        let a = self.act_dim;
+        let rows = obs.len() / self.net.in_dim();
+        for r in 0..rows {
+            for i in 0..a {
+                let k = r * a + i;
+                match self.log_std_mode {
+                    LogStd::StateDependent => {
+                        pw.mu[k] = out[r * 2 * a + i];
+                        let ls = out[r * 2 * a + a + i];
+                        pw.inside[k] = (LOG_STD_MIN..=LOG_STD_MAX).contains(&ls);
+                        pw.log_sigma[k] = ls.clamp(LOG_STD_MIN, LOG_STD_MAX);
+                    }
+                    LogStd::StateIndependent { .. } => {
+                        pw.mu[k] = out[r * a + i];
+                        pw.log_sigma[k] = self.log_std[i];
+                        pw.inside[k] = true;
+                    }
+                }
+            }
+        }
+        rows
+    }
+
+    /// Squash u to an action coordinate i.
+    #[inline]
+    pub fn squash(&self, i: usize, u: f32) -> f32 {
+        self.low[i] + (self.high[i] - self.low[i]) * (u.tanh() + 1.0) * 0.5
+    }
+
+    /// sum_i log((high_i - low_i) / 2), the constant of eq. (31).
+    pub fn log_scale_sum(&self) -> f32 {
+        self.low.iter().zip(&self.high).map(|(l, h)| ((h - l) * 0.5).ln()).sum()
+    }
+
+    /// log pi(a|s) of the pre-squash sample u = mu + sigma * eps (eq. 31).
+    #[inline]
+    pub fn log_prob(&self, mu: &[f32], log_sigma: &[f32], eps: &[f32]) -> f32 {
+        let mut lp = -self.log_scale_sum();
+        for i in 0..self.act_dim {
+            let u = mu[i] + log_sigma[i].exp() * eps[i];
+            lp += -0.5 * eps[i] * eps[i] - log_sigma[i] - HALF_LOG_2PI - log1m_tanh2(u);
+        }
+        lp
+    }
+
+    /// Deterministic action (squashed mean) for one observation.
+    pub fn act_deterministic(&self, pw: &mut PolicyWorkspace, obs: &[f32], out: &mut [f32]) {
+        let rows = self.dist(pw, obs);
+        for r in 0..rows {
+            for i in 0..self.act_dim {
+                out[r * self.act_dim + i] = self.squash(i, pw.mu[r * self.act_dim + i]);
+            }
+        }
+    }
+
+    /// Stochastic actions for a batch of observations.
+    pub fn act_sample(&self, pw: &mut PolicyWorkspace, obs: &[f32], rng: &mut impl Rng, out: &mut [f32]) {
+        let rows = self.dist(pw, obs);
+        for k in 0..rows * self.act_dim {
+            let i = k % self.act_dim;
+            let u = pw.mu[k] + pw.log_sigma[k].exp() * std_normal(rng);
+            out[k] = self.squash(i, u);
+        }
+    }
+
+    /// Backpropagate `pw.d_mu` / `pw.d_log_sigma` (dL/dmu, dL/dlog sigma for the last `dist`)
+    /// into the network's (and log-std vector's) gradients, overwriting them.
+    pub fn backward(&mut self, pw: &mut PolicyWorkspace, rows: usize) {
+        let a = self.act_dim;
+        let heads = self.net.out_dim();
+        self.log_std_grad.iter_mut().for_each(|g| *g = 0.0);
+        for r in 0..rows {
+            for i in 0..a {
+                let k = r * a + i;
+                match self.log_std_mode {
+                    LogStd::StateDependent => {
+                        pw.d_out[r * heads + i] = pw.d_mu[k];
+                        pw.d_out[r * heads + a + i] = if pw.inside[k] { pw.d_log_sigma[k] } else { 0.0 };
+                    }
+                    LogStd::StateIndependent { .. } => {
+                        pw.d_out[r * heads + i] = pw.d_mu[k];
+                        self.log_std_grad[i] += pw.d_log_sigma[k];
+                    }
+                }
+            }
+        }
+        self.net.backward(&mut pw.ws, &pw.d_out[..rows * heads], GradMode::Overwrite);
+    }
+
+    /// One Adam step on the policy parameters from their current gradients.
+    pub fn apply_gradients(&mut self) {
+        let (p, g) = self.net.params_and_grads_mut();
+        self.net_opt.step(p, g);
+        if let LogStd::StateIndependent { .. } = self.log_std_mode {
+            self.log_std_opt.step(&mut self.log_std, &self.log_std_grad);
+        }
+    }
+
+    /// Mean log-std over a batch of the last `dist` (logged: nothing in the paper's update holds the spread in place).
+    pub fn mean_log_std(&self, pw: &PolicyWorkspace, rows: usize) -> f32 {
+        let n = rows * self.act_dim;
+        pw.log_sigma[..n].iter().sum::<f32>() / n as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// eq. (31) against a numeric density: integrate pi over a fine 1-D grid of actions to 1, and
+    /// compare log pi with the change-of-variables density computed by finite differences.
+    #[test]
+    fn log_prob_matches_the_numeric_change_of_variables() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let p = SquashedGaussian::new(3, &[8], &[-2.0], &[3.0], LogStd::StateIndependent { init: -0.3 }, 1e-3, &mut rng);
+        let (mu, ls) = ([0.4f32], [-0.3f32]);
+        let sigma = ls[0].exp() as f64;
+        // Density of a by finite differences of the CDF: a(u) is monotone, F_a(a(u)) = Phi((u - mu)/sigma).
+        let phi = |x: f64| 0.5 * (1.0 + erf(x / std::f64::consts::SQRT_2));
+        let a_of = |u: f64| -2.0 + 5.0 * (u.tanh() + 1.0) / 2.0;
+        for &eps in &[-2.0f32, -0.7, 0.0, 0.3, 1.5] {
+            let u = mu[0] as f64 + sigma * eps as f64;
+            let h = 1e-5;
+            let dens = (phi((u + h - mu[0] as f64) / sigma) - phi((u - h - mu[0] as f64) / sigma)) / (a_of(u + h) - a_of(u - h));
+            let lp = p.log_prob(&mu, &ls, &[eps]) as f64;
+            assert!((lp - dens.ln()).abs() < 1e-3, "eps {eps}: {lp} vs {}", dens.ln());
+        }
+        // And it integrates to one over the action range.
+        let n = 200_000;
+        let mut total = 0.0;
+        for k in 0..n {
+            let a = -2.0 + 5.0 * (k as f64 + 0.5) / n as f64;
+            let t = (2.0 * (a + 2.0) / 5.0 - 1.0).clamp(-0.999_999_9, 0.999_999_9);
+            let u = t.atanh();
+            let eps = ((u - mu[0] as f64) / sigma) as f32;
+            total += (p.log_prob(&mu, &ls, &[eps]) as f64).exp() * 5.0 / n as f64;
+        }
+        assert!((total - 1.0).abs() < 2e-3, "integral {total}");
+    }
+
+    fn erf(x: f64) -> f64 {
+        // Maclaurin series of erf; converges quickly for the |x| < 4 used here.
+        let t = x.abs();
+        let mut sum = 0.0;
+        let mut term = t;
+        let mut k = 0.0;
+        while k < 200.0 {
+            sum += term / (2.0 * k + 1.0);
+            k += 1.0;
+            term *= -t * t / k;
+            if term.abs() < 1e-17 {
+                break;
+            }
+        }
+        let v = 2.0 / std::f64::consts::PI.sqrt() * sum;
+        if x < 0.0 { -v } else { v }
+    }
+
+    #[test]
+    fn log1m_tanh2_is_stable() {
+        for u in [-30.0f32, -5.0, -0.1, 0.0, 0.7, 8.0, 40.0] {
+            let direct = (1.0 - (u as f64).tanh().powi(2)).max(1e-300).ln();
+            let ours = log1m_tanh2(u) as f64;
+            if direct > -600.0 {
+                assert!((ours - direct).abs() < 1e-3 * (1.0 + direct.abs()), "u {u}: {ours} vs {direct}");
+            }
+            assert!(ours.is_finite());
+        }
+    }
+}
