@@ -368,6 +368,37 @@ fn forward_split_equals_forward_on_concatenated_inputs() {
 }
 
 #[test]
+fn two_threads_match_one_thread() {
+    // Big enough for the row bands of the products and of the elementwise passes to kick in.
+    let mut r = rng(44);
+    let (ds, da, n_states, n_per_state) = (11, 3, 64, 50);
+    let rows = n_states * n_per_state;
+    let mut mlp = Mlp::new(&[ds + da, 64, 64, 1], Activation::Relu, Activation::Identity, &mut r);
+    let (states, actions, c) = (uniform(&mut r, n_states * ds, 1.0), uniform(&mut r, rows * da, 1.0), uniform(&mut r, rows, 1.0));
+    let x = uniform(&mut r, rows * (ds + da), 1.0);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let mut results = Vec::new();
+    for threads in [1, 2] {
+        let mut ws = MlpWorkspace::new_split(&mlp, rows, n_states).with_gemm(GemmConfig::with_threads(threads));
+        let out = pool.install(|| {
+            let y = mlp.forward_split(&mut ws, &states, &actions, n_per_state).to_vec();
+            mlp.backward_with_input_grad(&mut ws, &c, GradMode::Overwrite);
+            let mut all = [y, mlp.grads().to_vec(), ws.state_grad().to_vec(), ws.action_grad().to_vec()].concat();
+            all.extend_from_slice(mlp.forward(&mut ws, &x));
+            mlp.backward_with_input_grad(&mut ws, &c, GradMode::Accumulate);
+            all.extend_from_slice(mlp.grads());
+            all.extend_from_slice(ws.input_grad());
+            all
+        });
+        results.push(out);
+    }
+    assert_eq!(results[0].len(), results[1].len());
+    for (i, (a, b)) in results[0].iter().zip(&results[1]).enumerate() {
+        assert!((a - b).abs() <= 1e-5 * (1.0 + a.abs()), "[{i}]: 1 thread {a} vs 2 threads {b}");
+    }
+}
+
+#[test]
 fn n_per_state_one_and_plain_rows_agree_exactly_in_shape() {
     let mut r = rng(41);
     let mlp = Mlp::new(&[5, 8, 3], Activation::Tanh, Activation::Tanh, &mut r);

@@ -123,12 +123,10 @@ impl Otr {
         })
     }
 
-    /// Threads for the matrix products of the B*N-row passes and the minibatch passes.
+    /// Threads for the matrix products of the B*N-row passes (the B-row minibatch passes stay on
+    /// one thread: at 256 rows, handing work to a second core costs more than it saves).
     pub fn set_threads(&mut self, threads: usize) {
-        let g = crate::nn::GemmConfig::with_threads(threads.max(1));
-        self.qws_many.set_gemm(g);
-        self.qws.set_gemm(g);
-        self.pw.ws.set_gemm(g);
+        self.qws_many.set_gemm(crate::nn::GemmConfig::with_threads(threads.max(1)));
     }
 
     /// One gradient step of Algorithm 1 on `batch` (B transitions).

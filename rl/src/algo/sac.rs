@@ -98,13 +98,9 @@ impl Sac {
         }
     }
 
-    /// Threads for the matrix products of the minibatch passes.
-    pub fn set_threads(&mut self, threads: usize) {
-        let g = crate::nn::GemmConfig::with_threads(threads.max(1));
-        self.qws.set_gemm(g);
-        self.qws2.set_gemm(g);
-        self.pw.ws.set_gemm(g);
-    }
+    /// Threads for the matrix products. SAC's passes are B = 256 rows, where a second core costs
+    /// more than it saves, so they stay on one thread whatever is asked.
+    pub fn set_threads(&mut self, _threads: usize) {}
 
     pub fn update(&mut self, batch: &Batch, rng: &mut impl Rng) -> UpdateStats {
         let (b, a) = (self.cfg.batch_size, self.policy.act_dim);

@@ -3,30 +3,34 @@
 //! without touching the layers.
 //!
 //! # Why `gemm`
-//! Measured by `cargo bench --bench nn` (benches/nn.rs) on the workload that dominates the learner:
-//! one 256 -> 256 layer over 12,800 rows (256 states x 50 sampled actions), PyTorch layout
-//! (W is [out, in]): forward `Y = X W^T`, backward `dX = dY W` and `dW = dY^T X`, each
-//! 2 * 12800 * 256 * 256 = 1.68 GFLOP. Machine: 2-core KVM Intel Xeon (AVX-512F/BW/DQ/VL,
-//! FMA; 2 MiB L2 per core), rustc 1.95, `gemm` 0.19 with `x86-v4` (AVX-512 kernels; without that
-//! feature `gemm` stops at AVX2+FMA) and `matrixmultiply` 0.3.11 (default features: runtime
-//! AVX-512/AVX2/FMA dispatch). GFLOP/s, criterion medians (forward / dX / dW / all three):
+//! Measured on the workload that dominates the learner: one 256 -> 256 layer over 12,800 rows
+//! (256 states x 50 sampled actions), PyTorch layout (W is [out, in]): forward `Y = X W^T`,
+//! backward `dX = dY W` and `dW = dY^T X`, each 2 * 12800 * 256 * 256 = 1.68 GFLOP. Machine:
+//! 2-core KVM Intel Xeon with AVX-512F/BW/DQ/VL and FMA (2 MiB L2 per core), rustc 1.95;
+//! `gemm` 0.19 with its `x86-v4` feature (the AVX-512 kernels; without it `gemm` stops at
+//! AVX2+FMA), `matrixmultiply` 0.3.11 (default features: runtime AVX-512/AVX2/FMA dispatch),
+//! numpy 2.4.6 on OpenBLAS 0.3.31 (SkylakeX kernels) via `tools/bench_numpy_sgemm.py`.
+//! GFLOP/s, best of 15 (the summary printed by `cargo bench --bench nn`; the machine is shared,
+//! so the criterion medians of the same bench scatter by 10-20%):
 //!
-//! | backend                                | threads | fwd `X W^T` | `dY W` | `dY^T X` | fwd+bwd |
-//! | -------------------------------------- | ------- | ----------- | ------ | -------- | ------- |
-//! | `gemm` (AVX-512)                       | 1       | 145         | 147    | 127      | 139     |
-//! | `matrixmultiply` (AVX-512)             | 1       | 125         | 125    | 120      | 123     |
-//! | numpy 2.4.6 / OpenBLAS 0.3.31 SkylakeX | 1       | 123         | 122    | 118      | 120     |
-//! | `gemm`, rows split over 2 threads      | 2       | see below   |        |          |         |
-//! | `matrixmultiply`, rows split, 2 threads| 2       |             |        |          |         |
-//! | numpy / OpenBLAS                       | 2       |             |        |          |         |
+//! | backend                      | threads | `X W^T` | `dY W` | `dY^T X` | all three |
+//! | ---------------------------- | ------- | ------- | ------ | -------- | --------- |
+//! | `gemm` (AVX-512)             | 1       | 154     | 154    | 129      | 145       |
+//! | `matrixmultiply`             | 1       | 122     | 120    | 109      | 117       |
+//! | numpy / OpenBLAS             | 1       | 123     | 119    | 117      | 119       |
+//! | `gemm`, 2 row bands          | 2       | 256     | 253    | 210      | 238       |
+//! | `matrixmultiply`, 2 row bands| 2       | 214     | 208    | 200      | 207       |
+//! | numpy / OpenBLAS             | 2       | 202     | 228    | 233      | 220       |
 //!
-//! (Numbers from `tools/bench_numpy_sgemm.py` for numpy; see the report for the 2-thread figures.)
-//! `gemm` wins on one thread by ~15% through its AVX-512 kernels, hence [`DEFAULT_BACKEND`].
+//! `gemm` is the faster crate on one thread (+24% over `matrixmultiply`, +22% over numpy) and
+//! on two (+15%, +8%), hence [`DEFAULT_BACKEND`]. `gemm`'s own `Parallelism::Rayon(2)` did
+//! worse than row bands on `dY^T X` (~140 against ~200 GFLOP/s), so threads are ours (below).
 //!
 //! # Threads
 //! `threads > 1` splits the rows of `C` into `threads` bands computed with `rayon::join` on the
-//! current rayon pool (each band a single-threaded product), for every backend. That needs no
-//! support from the crate and keeps each band's packing private to its thread.
+//! current rayon pool (the global pool when called outside one), each band a single-threaded
+//! product, for every backend. That needs no support from the crate and keeps each band's
+//! packing private to its thread. The elementwise passes of the layers use the same count.
 //!
 //! # Allocation
 //! `sgemm` itself allocates nothing. Both crates allocate their packing buffers inside each call
@@ -171,7 +175,8 @@ pub const DEFAULT_BACKEND: Backend = Backend::Gemm;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct GemmConfig {
     pub backend: Backend,
-    /// Row bands of `C` computed in parallel on the current rayon pool (1 = this thread only).
+    /// Row bands of `C` computed in parallel on the current rayon pool (1 = this thread only);
+    /// the layers' elementwise passes are split the same way.
     pub threads: usize,
 }
 

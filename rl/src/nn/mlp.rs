@@ -13,7 +13,7 @@ use rand::Rng;
 use super::activation::Activation;
 use super::gemm::{GemmConfig, MatRef};
 use super::init::init_linear;
-use super::linear::{GradMode, Linear};
+use super::linear::{GradMode, Linear, SMALL_FAN_OUT};
 use super::par::zip_row_bands;
 use super::split::{backward_split, forward_split, SplitGrads, SplitInput};
 
@@ -225,9 +225,13 @@ impl Mlp {
             if let Some((g, mode)) = grads.as_mut() {
                 layer.backward_params(ws.gemm, x, &ws.delta, g, *mode);
             }
-            layer.backward_input(ws.gemm, &self.params, rows, &ws.delta, &mut ws.delta_prev);
-            let hidden = self.hidden;
-            zip_row_bands(ws.gemm.threads, &mut ws.delta_prev[..rows * layer.fan_in], layer.fan_in, &ws.acts[l - 1], layer.fan_in, &|d: &mut [f32], y: &[f32]| hidden.backprop(y, d));
+            let (hidden, threads) = (self.hidden, ws.gemm.threads);
+            if layer.fan_out <= SMALL_FAN_OUT {
+                layer.backward_input_through(threads, &self.params, &ws.delta[..rows * layer.fan_out], &ws.acts[l - 1], hidden, &mut ws.delta_prev);
+            } else {
+                layer.backward_input(ws.gemm, &self.params, rows, &ws.delta, &mut ws.delta_prev);
+                zip_row_bands(threads, &mut ws.delta_prev[..rows * layer.fan_in], layer.fan_in, &ws.acts[l - 1], layer.fan_in, &|d: &mut [f32], y: &[f32]| hidden.backprop(y, d));
+            }
             std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
         }
         let first = &self.layers[0];
