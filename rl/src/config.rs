@@ -36,6 +36,9 @@ pub struct TrainConfig {
     pub buffer_size: usize,
     /// Threads for the matrix products (0: all cores).
     pub threads: usize,
+    /// Stop as soon as an evaluation's mean return reaches this (none: run all steps).
+    #[serde(default)]
+    pub stop_at_return: Option<f64>,
     #[serde(default)]
     pub otr: OtrConfig,
     #[serde(default)]

@@ -230,6 +230,9 @@ pub fn run(cfg: &TrainConfig, out: &Path, opts: &RunOptions, stop: Arc<AtomicBoo
             while next_eval <= step {
                 next_eval += cfg.eval_every.max(1);
             }
+            if cfg.stop_at_return.is_some_and(|t| ev.0 >= t) {
+                break;
+            }
         }
         if step >= next_ckpt {
             write_checkpoint(out, cfg, step, &learner)?;

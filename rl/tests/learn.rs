@@ -1,14 +1,15 @@
 //! Learning checks in CI: `sac` and `otr` reach an evaluation return >= 900 on
 //! InvertedPendulum-v4 within 20k env steps with `start_steps` 1000 (seed 1; every other
 //! hyperparameter at its default: the paper's Table I for otr, SB3's for sac; evaluation every
-//! 2000 steps over 10 deterministic episodes), and the run directory has its files.
+//! 2000 steps over 10 deterministic episodes; the run stops at the first evaluation >= 900), and
+//! the run directory has its files.
 
 use rl::config::TrainConfig;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 fn run(algo: &str, extra: &str) -> rl::train::RunSummary {
-    let toml = format!("env = \"InvertedPendulum-v4\"\nalgo = \"{algo}\"\nsteps = 20000\nseed = 1\nstart_steps = 1000\ncheckpoint_every = 1000000\n{extra}");
+    let toml = format!("env = \"InvertedPendulum-v4\"\nalgo = \"{algo}\"\nsteps = 20000\nseed = 1\nstart_steps = 1000\ncheckpoint_every = 1000000\nstop_at_return = 900.0\n{extra}");
     let cfg = TrainConfig::from_toml_over_default(&toml).unwrap();
     let out = std::env::temp_dir().join(format!("rl-learn-{algo}-{}", std::process::id()));
     let s = rl::train::run(&cfg, &out, &rl::train::RunOptions::default(), Arc::new(AtomicBool::new(false))).unwrap();
@@ -16,7 +17,7 @@ fn run(algo: &str, extra: &str) -> rl::train::RunSummary {
         assert!(out.join(f).exists(), "{f} missing");
     }
     let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 10, "a header and one row per evaluation");
+    assert!(csv.lines().count() >= 2, "a header and one row per evaluation");
     // The exported policy runs outside the trainer and scores like the trainer's evaluation.
     let p = rl::export::ExportedPolicy::load(&out.join("best.safetensors")).unwrap();
     assert_eq!((p.obs_dim(), p.act_dim()), (4, 1));
