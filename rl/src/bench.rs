@@ -28,12 +28,98 @@ pub enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// GFLOP/s of the learner's hot layer (12800x256 by 256x256, forward and backward).
+    Nn {
+        /// Threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Gradient steps per second of an algorithm, one env step per update included.
+    Update {
+        #[arg(long, default_value = "otr")]
+        algo: String,
+        #[arg(long, default_value = "Hopper-v4")]
+        env: String,
+        /// Timed updates (after 10 warm-up updates).
+        #[arg(long, default_value_t = 50)]
+        updates: usize,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 pub fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
         BenchCmd::Sim { env, steps, envs, threads, json } => sim(&env, steps, envs, threads, json),
+        BenchCmd::Nn { threads, json } => {
+            let t = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let v = rl::nn::bench_gflops(t);
+            if json {
+                println!("{v}");
+            } else {
+                println!("{}", serde_json::to_string_pretty(&v)?);
+            }
+            Ok(())
+        }
+        BenchCmd::Update { algo, env, updates, json } => update(&algo, &env, updates, json),
     }
+}
+
+/// An update loop as in training: one env step (policy action) and one gradient step per
+/// iteration, on a buffer pre-filled with random transitions.
+fn update(algo: &str, env_id: &str, updates: usize, as_json: bool) -> Result<()> {
+    use rand::SeedableRng;
+    let mut cfg = rl::config::TrainConfig::default_config();
+    cfg.env = env_id.to_string();
+    cfg.algo = algo.to_string();
+    cfg.validate()?;
+    let mut env = robots::make_default(env_id)?;
+    let space = env.action_space();
+    let (od, ad) = (env.obs_dim(), env.action_dim());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let mut learner = rl::train::Learner::new(&cfg, od, &space.low, &space.high, &mut rng)?;
+    let mut buf = rl::buffer::ReplayBuffer::new(100_000, 1, od, ad);
+    let (mut obs, _) = env.reset(Some(0));
+    for _ in 0..5000 {
+        let a = rl::util::uniform_action(&mut rng, &space);
+        let s = env.step(&a)?;
+        let done = s.terminated || s.truncated;
+        buf.add(0, &obs, &a, s.reward, &s.obs, s.terminated, done)?;
+        obs = if done { env.reset(None).0 } else { s.obs };
+    }
+    let mut batch = rl::buffer::Batch::new(learner.batch_size(), od, ad);
+    let mut pw = learner.policy().workspace(1);
+    let mut o32 = vec![0.0f32; od];
+    let mut a32 = vec![0.0f32; ad];
+    let mut one = |learner: &mut rl::train::Learner, obs: &mut Vec<f64>, env: &mut Box<dyn robots::Env>, rng: &mut rand_chacha::ChaCha8Rng| -> Result<()> {
+        for (o, &x) in o32.iter_mut().zip(obs.iter()) {
+            *o = x as f32;
+        }
+        learner.policy().act_sample(&mut pw, &o32, rng, &mut a32);
+        let a: Vec<f64> = a32.iter().map(|&x| x as f64).collect();
+        let s = env.step(&a)?;
+        *obs = if s.terminated || s.truncated { env.reset(None).0 } else { s.obs };
+        buf.sample(rng, learner.batch_size(), &mut batch);
+        learner.update(&batch, rng);
+        Ok(())
+    };
+    for _ in 0..10 {
+        one(&mut learner, &mut obs, &mut env, &mut rng)?;
+    }
+    let t0 = std::time::Instant::now();
+    for _ in 0..updates {
+        one(&mut learner, &mut obs, &mut env, &mut rng)?;
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let ups = updates as f64 / secs;
+    if as_json {
+        println!("{}", json!({"algo": algo, "env": env_id, "updates_per_s": ups, "env_steps_per_s": ups, "updates": updates, "seconds": secs}));
+    } else {
+        println!("{algo} on {env_id}: {ups:.1} updates/s (one env step each)");
+    }
+    Ok(())
 }
 
 fn sim(id: &str, steps: usize, k: usize, threads: usize, as_json: bool) -> Result<()> {
