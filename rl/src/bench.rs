@@ -45,6 +45,9 @@ pub enum BenchCmd {
         /// Timed updates (after 10 warm-up updates).
         #[arg(long, default_value_t = 50)]
         updates: usize,
+        /// A training configuration (TOML over the default) whose hyperparameters to use.
+        #[arg(long)]
+        config: Option<String>,
         #[arg(long)]
         json: bool,
     },
@@ -63,15 +66,18 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
             }
             Ok(())
         }
-        BenchCmd::Update { algo, env, updates, json } => update(&algo, &env, updates, json),
+        BenchCmd::Update { algo, env, updates, config, json } => update(&algo, &env, updates, config.as_deref(), json),
     }
 }
 
 /// An update loop as in training: one env step (policy action) and one gradient step per
 /// iteration, on a buffer pre-filled with random transitions.
-fn update(algo: &str, env_id: &str, updates: usize, as_json: bool) -> Result<()> {
+fn update(algo: &str, env_id: &str, updates: usize, config: Option<&str>, as_json: bool) -> Result<()> {
     use rand::SeedableRng;
-    let mut cfg = rl::config::TrainConfig::default_config();
+    let mut cfg = match config {
+        Some(p) => rl::config::TrainConfig::from_file(p)?,
+        None => rl::config::TrainConfig::default_config(),
+    };
     cfg.env = env_id.to_string();
     cfg.algo = algo.to_string();
     cfg.validate()?;

@@ -76,7 +76,7 @@ impl TrainConfig {
         if self.buffer_size < self.envs {
             bail!("buffer_size must be at least envs");
         }
-        self.otr.log_std_mode().map_err(anyhow::Error::msg)?;
+        self.otr.validate().map_err(anyhow::Error::msg)?;
         let batch = if self.algo == "otr" { self.otr.batch_size } else { self.sac.batch_size };
         if batch == 0 {
             bail!("batch_size must be positive");

@@ -46,6 +46,9 @@ pub struct OtrConfig {
     pub log_std_init: f32,
     /// The author's code adds -log pi * (1 - gamma)^4 to the advantage (an entropy-like counterweight).
     pub logp_advantage_term: bool,
+    /// Which critic estimates the advantage of eq. (24): "min" (the smaller of the twins, as in the
+    /// target of eq. 27) or "q1" (the paper writes one Q_phi; half the cost of the B*N-row pass).
+    pub advantage_q: String,
 }
 
 impl Default for OtrConfig {
@@ -62,11 +65,20 @@ impl Default for OtrConfig {
             log_std: "state".into(),
             log_std_init: -0.5,
             logp_advantage_term: false,
+            advantage_q: "min".into(),
         }
     }
 }
 
 impl OtrConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        self.log_std_mode()?;
+        if !["min", "q1"].contains(&self.advantage_q.as_str()) {
+            return Err(format!("otr.advantage_q must be \"min\" or \"q1\", not \"{}\"", self.advantage_q));
+        }
+        Ok(())
+    }
+
     pub fn log_std_mode(&self) -> Result<LogStd, String> {
         match self.log_std.as_str() {
             "state" => Ok(LogStd::StateDependent),
@@ -162,11 +174,15 @@ impl Otr {
         }
         // Q(s_b, a_n) over the B*N rows: min of the twin critics.
         self.q1.copy_from_slice(self.critics.q[0].forward_split(&mut self.qws_many, &batch.obs, &self.acts, n));
-        let q1 = &self.q1;
-        let q2 = self.critics.q[1].forward_split(&mut self.qws_many, &batch.obs, &self.acts, n);
+        if cfg.advantage_q == "min" {
+            let q2 = self.critics.q[1].forward_split(&mut self.qws_many, &batch.obs, &self.acts, n);
+            for k in 0..b * n {
+                self.q1[k] = self.q1[k].min(q2[k]);
+            }
+        }
         let mut mean_q = 0.0;
         for k in 0..b * n {
-            self.qmin[k] = q1[k].min(q2[k]);
+            self.qmin[k] = self.q1[k];
             if cfg.logp_advantage_term {
                 self.qmin[k] -= self.logp[k] * (1.0 - gamma).powi(4);
             }
