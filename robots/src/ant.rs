@@ -188,15 +188,8 @@ impl Ant {
 }
 
 impl Env for Ant {
-    fn id(&self) -> &str {
-        &self.id
-    }
-    fn model(&self) -> &sim::Model {
-        &self.base.model
-    }
-    fn data(&self) -> &sim::Data {
-        &self.base.data
-    }
+    crate::mujoco_env_plumbing!();
+
     fn observation_space(&self) -> BoxSpace {
         let m = &self.base.model;
         let mut n = m.nq + m.nv - if self.p.exclude_current_positions_from_observation { 2 } else { 0 };
@@ -207,12 +200,6 @@ impl Env for Ant {
             };
         }
         BoxSpace::unbounded(n)
-    }
-    fn action_space(&self) -> BoxSpace {
-        crate::actuator_space(&self.base.model)
-    }
-    fn dt(&self) -> f64 {
-        self.base.dt()
     }
     fn obs(&self) -> Vec<f64> {
         let (q, v) = (&self.base.data.qpos, &self.base.data.qvel);
@@ -253,22 +240,10 @@ impl Env for Ant {
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {
         self.reward([prev_qpos[0], prev_qpos[1]], action)
     }
-    fn truncated(&self) -> bool {
-        self.base.truncated()
-    }
     fn obs_is_state_function(&self) -> bool {
         !self.p.contact_forces_in_obs
     }
     fn reward_is_state_function(&self) -> bool {
         false
-    }
-    fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError> {
-        self.base.set_state(qpos, qvel)
-    }
-    fn elapsed_steps(&self) -> usize {
-        self.base.elapsed()
-    }
-    fn clone_box(&self) -> Box<dyn Env> {
-        Box::new(self.clone())
     }
 }

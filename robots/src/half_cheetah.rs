@@ -57,15 +57,7 @@ impl HalfCheetah {
         let id = format!("HalfCheetah-{}", version.suffix());
         let d = HalfCheetahParams::default();
         let mut k = Kwargs::new(&id, kwargs);
-        let mut xml = None;
-        let frame_skip = match version {
-            Version::V5 => {
-                xml = k.string("xml_file")?;
-                k.ignore("default_camera_config");
-                k.usize("frame_skip", d.frame_skip)?
-            }
-            Version::V4 => d.frame_skip,
-        };
+        let (xml, frame_skip) = k.model_options(version, d.frame_skip)?;
         let p = HalfCheetahParams {
             frame_skip,
             forward_reward_weight: k.f64("forward_reward_weight", d.forward_reward_weight)?,
@@ -88,23 +80,10 @@ impl HalfCheetah {
 }
 
 impl Env for HalfCheetah {
-    fn id(&self) -> &str {
-        &self.id
-    }
-    fn model(&self) -> &sim::Model {
-        &self.base.model
-    }
-    fn data(&self) -> &sim::Data {
-        &self.base.data
-    }
+    crate::mujoco_env_plumbing!();
+
     fn observation_space(&self) -> BoxSpace {
         BoxSpace::unbounded(self.base.model.nq + self.base.model.nv - usize::from(self.p.exclude_current_positions_from_observation))
-    }
-    fn action_space(&self) -> BoxSpace {
-        crate::actuator_space(&self.base.model)
-    }
-    fn dt(&self) -> f64 {
-        self.base.dt()
     }
 
     fn obs(&self) -> Vec<f64> {
@@ -149,19 +128,5 @@ impl Env for HalfCheetah {
             Version::V5 => info.set("reward_forward", forward_reward),
         }
         (reward, false, info)
-    }
-
-    fn truncated(&self) -> bool {
-        self.base.truncated()
-    }
-
-    fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError> {
-        self.base.set_state(qpos, qvel)
-    }
-    fn elapsed_steps(&self) -> usize {
-        self.base.elapsed()
-    }
-    fn clone_box(&self) -> Box<dyn Env> {
-        Box::new(self.clone())
     }
 }

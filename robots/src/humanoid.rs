@@ -197,15 +197,8 @@ impl Humanoid {
 }
 
 impl Env for Humanoid {
-    fn id(&self) -> &str {
-        &self.id
-    }
-    fn model(&self) -> &sim::Model {
-        &self.base.model
-    }
-    fn data(&self) -> &sim::Data {
-        &self.base.data
-    }
+    crate::mujoco_env_plumbing!();
+
     fn observation_space(&self) -> BoxSpace {
         let m = &self.base.model;
         let (b0, d0) = self.parts();
@@ -216,12 +209,6 @@ impl Env for Humanoid {
         n += (m.nv - d0) * usize::from(self.p.include_qfrc_actuator_in_observation);
         n += 6 * nb * usize::from(self.p.include_cfrc_ext_in_observation);
         BoxSpace::unbounded(n)
-    }
-    fn action_space(&self) -> BoxSpace {
-        crate::actuator_space(&self.base.model)
-    }
-    fn dt(&self) -> f64 {
-        self.base.dt()
     }
     fn obs(&self) -> Vec<f64> {
         let d = &self.base.data;
@@ -284,22 +271,10 @@ impl Env for Humanoid {
         }
         self.reward([c[0] / self.total_mass, c[1] / self.total_mass], action)
     }
-    fn truncated(&self) -> bool {
-        self.base.truncated()
-    }
     fn obs_is_state_function(&self) -> bool {
         !self.p.include_cfrc_ext_in_observation
     }
     fn reward_is_state_function(&self) -> bool {
         false
-    }
-    fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError> {
-        self.base.set_state(qpos, qvel)
-    }
-    fn elapsed_steps(&self) -> usize {
-        self.base.elapsed()
-    }
-    fn clone_box(&self) -> Box<dyn Env> {
-        Box::new(self.clone())
     }
 }

@@ -80,23 +80,10 @@ impl InvertedPendulum {
 }
 
 impl Env for InvertedPendulum {
-    fn id(&self) -> &str {
-        &self.id
-    }
-    fn model(&self) -> &sim::Model {
-        &self.base.model
-    }
-    fn data(&self) -> &sim::Data {
-        &self.base.data
-    }
+    crate::mujoco_env_plumbing!();
+
     fn observation_space(&self) -> BoxSpace {
         BoxSpace::unbounded(self.base.model.nq + self.base.model.nv)
-    }
-    fn action_space(&self) -> BoxSpace {
-        crate::actuator_space(&self.base.model)
-    }
-    fn dt(&self) -> f64 {
-        self.base.dt()
     }
 
     fn obs(&self) -> Vec<f64> {
@@ -131,19 +118,5 @@ impl Env for InvertedPendulum {
             }
         };
         (reward, terminated, info)
-    }
-
-    fn truncated(&self) -> bool {
-        self.base.truncated()
-    }
-
-    fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError> {
-        self.base.set_state(qpos, qvel)
-    }
-    fn elapsed_steps(&self) -> usize {
-        self.base.elapsed()
-    }
-    fn clone_box(&self) -> Box<dyn Env> {
-        Box::new(self.clone())
     }
 }

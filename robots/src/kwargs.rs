@@ -72,6 +72,19 @@ impl<'a> Kwargs<'a> {
             Some(v) => Err(self.err(key, format!("expected a string, got {v}"))),
         }
     }
+    /// The model options Gymnasium's v5 envs take and v4 envs do not: `xml_file` (a .urdf of ours,
+    /// or the env's default MJCF name), `frame_skip` and `default_camera_config` (no effect here).
+    /// Returns (xml_file, frame_skip).
+    pub fn model_options(&mut self, version: crate::Version, default_frame_skip: usize) -> Result<(Option<String>, usize), EnvError> {
+        match version {
+            crate::Version::V5 => {
+                let xml = self.string("xml_file")?;
+                self.ignore("default_camera_config");
+                Ok((xml, self.usize("frame_skip", default_frame_skip)?))
+            }
+            crate::Version::V4 => Ok((None, default_frame_skip)),
+        }
+    }
     /// Accept a key whose value has no effect here (e.g. rendering options).
     pub fn ignore(&mut self, key: &str) {
         self.used.insert(key.into());

@@ -112,3 +112,39 @@ impl MujocoEnv {
         self.elapsed >= self.max_episode_steps
     }
 }
+
+/// The `Env` methods every task gets from its `id: String` and `base: MujocoEnv` fields: id,
+/// model, data, action space (the actuators' ctrlrange), dt, truncation, set_state, the step
+/// counter and cloning. Used inside each task's `impl Env`.
+#[macro_export]
+macro_rules! mujoco_env_plumbing {
+    () => {
+        fn id(&self) -> &str {
+            &self.id
+        }
+        fn model(&self) -> &sim::Model {
+            &self.base.model
+        }
+        fn data(&self) -> &sim::Data {
+            &self.base.data
+        }
+        fn action_space(&self) -> $crate::env::BoxSpace {
+            $crate::actuator_space(&self.base.model)
+        }
+        fn dt(&self) -> f64 {
+            self.base.dt()
+        }
+        fn truncated(&self) -> bool {
+            self.base.truncated()
+        }
+        fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), $crate::env::EnvError> {
+            self.base.set_state(qpos, qvel)
+        }
+        fn elapsed_steps(&self) -> usize {
+            self.base.elapsed()
+        }
+        fn clone_box(&self) -> Box<dyn $crate::env::Env> {
+            Box::new(self.clone())
+        }
+    };
+}
