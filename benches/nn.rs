@@ -30,20 +30,57 @@ fn products(c: &mut Criterion) {
     let (x, w, dy) = (random(ROWS * WIDTH, &mut rng), random(WIDTH * WIDTH, &mut rng), random(ROWS * WIDTH, &mut rng));
     let (mut y, mut dx, mut dw) = (vec![0.0; ROWS * WIDTH], vec![0.0; ROWS * WIDTH], vec![0.0; WIDTH * WIDTH]);
     let mut group = c.benchmark_group("sgemm_12800x256x256");
-    group.throughput(Throughput::Elements(FLOPS)).sample_size(20).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
+    group
+        .throughput(Throughput::Elements(FLOPS))
+        .sample_size(20)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
     for backend in [Backend::Gemm, Backend::MatrixMultiply] {
         for threads in [1, 2] {
             let cfg = GemmConfig { backend, threads };
             let pool = pool(threads);
             let id = |op: &str| BenchmarkId::new(op, format!("{}/{threads}t", backend.name()));
             group.bench_function(id("forward_xwt"), |b| {
-                pool.install(|| b.iter(|| sgemm(cfg, 1.0, MatRef::new(&x, ROWS, WIDTH), MatRef::new(&w, WIDTH, WIDTH).t(), 0.0, MatMut::new(&mut y, ROWS, WIDTH))))
+                pool.install(|| {
+                    b.iter(|| {
+                        sgemm(
+                            cfg,
+                            1.0,
+                            MatRef::new(&x, ROWS, WIDTH),
+                            MatRef::new(&w, WIDTH, WIDTH).t(),
+                            0.0,
+                            MatMut::new(&mut y, ROWS, WIDTH),
+                        )
+                    })
+                })
             });
             group.bench_function(id("backward_dx_dyw"), |b| {
-                pool.install(|| b.iter(|| sgemm(cfg, 1.0, MatRef::new(&dy, ROWS, WIDTH), MatRef::new(&w, WIDTH, WIDTH), 0.0, MatMut::new(&mut dx, ROWS, WIDTH))))
+                pool.install(|| {
+                    b.iter(|| {
+                        sgemm(
+                            cfg,
+                            1.0,
+                            MatRef::new(&dy, ROWS, WIDTH),
+                            MatRef::new(&w, WIDTH, WIDTH),
+                            0.0,
+                            MatMut::new(&mut dx, ROWS, WIDTH),
+                        )
+                    })
+                })
             });
             group.bench_function(id("backward_dw_dytx"), |b| {
-                pool.install(|| b.iter(|| sgemm(cfg, 1.0, MatRef::new(&dy, ROWS, WIDTH).t(), MatRef::new(&x, ROWS, WIDTH), 0.0, MatMut::new(&mut dw, WIDTH, WIDTH))))
+                pool.install(|| {
+                    b.iter(|| {
+                        sgemm(
+                            cfg,
+                            1.0,
+                            MatRef::new(&dy, ROWS, WIDTH).t(),
+                            MatRef::new(&x, ROWS, WIDTH),
+                            0.0,
+                            MatMut::new(&mut dw, WIDTH, WIDTH),
+                        )
+                    })
+                })
             });
         }
     }
@@ -58,7 +95,11 @@ fn layer(c: &mut Criterion) {
     let (x, dz) = (random(ROWS * WIDTH, &mut rng), random(ROWS * WIDTH, &mut rng));
     let (mut y, mut dx) = (vec![0.0; ROWS * WIDTH], vec![0.0; ROWS * WIDTH]);
     let mut group = c.benchmark_group("linear_12800x256x256_fwd_bwd");
-    group.throughput(Throughput::Elements(3 * FLOPS)).sample_size(15).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
+    group
+        .throughput(Throughput::Elements(3 * FLOPS))
+        .sample_size(15)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
     for threads in [1, 2] {
         let cfg = GemmConfig::with_threads(threads);
         let pool = pool(threads);

@@ -32,7 +32,12 @@ fn observation_and_reward_are_mujocos_functions_of_state() {
             env.set_state(&l.next_qpos, &l.next_qvel).unwrap();
             if obs_fn {
                 let obs = env.obs();
-                assert!(max_abs_diff(&obs, &l.next_obs) <= 1e-6, "{name}:{}: obs {obs:?} vs {:?}", l.line_no, l.next_obs);
+                assert!(
+                    max_abs_diff(&obs, &l.next_obs) <= 1e-6,
+                    "{name}:{}: obs {obs:?} vs {:?}",
+                    l.line_no,
+                    l.next_obs
+                );
             }
             let (reward, terminated, _) = env.evaluate(&l.qpos, &l.action);
             if rew_fn {

@@ -39,14 +39,29 @@ fn model_facts_equal_mujocos_compiled_model() {
             let want = jb["name"].as_str().map(str::to_string).unwrap_or(format!("body{i}"));
             assert_eq!(b.name, want, "{id} body order");
             let mass = num(&jb["mass"]);
-            assert!(rel(b.mass, mass) <= 1e-5 || (mass == 0.0 && b.mass == 0.0), "{id} {} mass {} vs {mass}", b.name, b.mass);
+            assert!(
+                rel(b.mass, mass) <= 1e-5 || (mass == 0.0 && b.mass == 0.0),
+                "{id} {} mass {} vs {mass}",
+                b.name,
+                b.mass
+            );
             for (k, want) in nums(&jb["inertia"]).into_iter().enumerate() {
                 let got = b.principal_inertia[k];
-                assert!(rel(got, want) <= 1e-5 || (want == 0.0 && got == 0.0), "{id} {} inertia[{k}] {got} vs {want}", b.name);
+                assert!(
+                    rel(got, want) <= 1e-5 || (want == 0.0 && got == 0.0),
+                    "{id} {} inertia[{k}] {got} vs {want}",
+                    b.name
+                );
             }
             let iw = nums(&jb["invweight0"]);
             for k in 0..2 {
-                assert!((b.invweight0[k] - iw[k]).abs() <= 1e-9 * (1.0 + iw[k].abs()), "{id} {} invweight0[{k}] {} vs {}", b.name, b.invweight0[k], iw[k]);
+                assert!(
+                    (b.invweight0[k] - iw[k]).abs() <= 1e-9 * (1.0 + iw[k].abs()),
+                    "{id} {} invweight0[{k}] {} vs {}",
+                    b.name,
+                    b.invweight0[k],
+                    iw[k]
+                );
             }
         }
         let joints = j["joints"].as_array().unwrap();

@@ -73,7 +73,11 @@ fn assert_rejected(id: &str, env: &mut dyn Env, action: &[f64], t: usize) {
         Err(EnvError::ActionLength { .. } | EnvError::ActionNotFinite { .. }) => {}
         other => panic!("{id}: step {t}: action {action:?} should be rejected, got {other:?}"),
     }
-    assert_eq!((env.state(), env.elapsed_steps(), env.obs()), before, "{id}: step {t}: a rejected action changed the env");
+    assert_eq!(
+        (env.state(), env.elapsed_steps(), env.obs()),
+        before,
+        "{id}: step {t}: a rejected action changed the env"
+    );
 }
 
 fn soak(id: &str, steps: usize, seed: u64) -> Stats {
@@ -124,7 +128,10 @@ fn soak(id: &str, steps: usize, seed: u64) -> Stats {
             assert_finite(id, "reset obs", t, &obs, dim);
             bang_bang = stats.episodes % 10 == 3;
         } else {
-            assert!(env.elapsed_steps() < env.max_episode_steps(), "{id}: step {t}: time limit passed without truncation");
+            assert!(
+                env.elapsed_steps() < env.max_episode_steps(),
+                "{id}: step {t}: time limit passed without truncation"
+            );
         }
     }
     stats
@@ -136,7 +143,15 @@ fn soak_all(steps: usize) {
         let handles: Vec<_> = ENV_IDS
             .iter()
             .enumerate()
-            .map(|(i, &id)| (id, std::thread::Builder::new().name(id.into()).spawn_scoped(s, move || soak(id, steps, 1000 + i as u64)).unwrap()))
+            .map(|(i, &id)| {
+                (
+                    id,
+                    std::thread::Builder::new()
+                        .name(id.into())
+                        .spawn_scoped(s, move || soak(id, steps, 1000 + i as u64))
+                        .unwrap(),
+                )
+            })
             .collect();
         handles.into_iter().map(|(id, h)| (id, h.join())).collect()
     });
@@ -172,13 +187,19 @@ fn bad_actions_are_errors_for_every_env() {
             for bad in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
                 let mut a = vec![0.0; n];
                 a[k] = bad;
-                assert!(matches!(env.step(&a), Err(EnvError::ActionNotFinite { index, .. }) if index == k), "{id}: {a:?}");
+                assert!(
+                    matches!(env.step(&a), Err(EnvError::ActionNotFinite { index, .. }) if index == k),
+                    "{id}: {a:?}"
+                );
                 assert_rejected(id, &mut *env, &a, 1);
             }
         }
         for len in [0, n - 1, n + 1, 2 * n] {
             let a = vec![0.0; len];
-            assert!(matches!(env.step(&a), Err(EnvError::ActionLength { got, want }) if got == len && want == n), "{id}: length {len}");
+            assert!(
+                matches!(env.step(&a), Err(EnvError::ActionLength { got, want }) if got == len && want == n),
+                "{id}: length {len}"
+            );
             assert_rejected(id, &mut *env, &a, 1);
         }
         assert_eq!(env.elapsed_steps(), 1, "{id}: rejected actions counted as steps");
@@ -193,6 +214,9 @@ fn bad_actions_are_errors_for_every_env() {
         assert!((0..3).all(|i| v.env(i).elapsed_steps() == 0), "{id}: a rejected batch stepped an instance");
         a[2 * n] = 0.0;
         v.step(&a).unwrap();
-        assert!(v.obs().iter().chain(v.final_obs()).chain(v.rewards()).all(|x| x.is_finite()), "{id}: vec step not finite");
+        assert!(
+            v.obs().iter().chain(v.final_obs()).chain(v.rewards()).all(|x| x.is_finite()),
+            "{id}: vec step not finite"
+        );
     }
 }

@@ -99,7 +99,11 @@ fn update(algo: &str, env_id: &str, updates: usize, config: Option<&str>, as_jso
     let mut pw = learner.policy().workspace(1);
     let mut o32 = vec![0.0f32; od];
     let mut a32 = vec![0.0f32; ad];
-    let mut one = |learner: &mut rl::train::Learner, obs: &mut Vec<f64>, env: &mut Box<dyn robots::Env>, rng: &mut rand_chacha::ChaCha8Rng| -> Result<()> {
+    let mut one = |learner: &mut rl::train::Learner,
+                   obs: &mut Vec<f64>,
+                   env: &mut Box<dyn robots::Env>,
+                   rng: &mut rand_chacha::ChaCha8Rng|
+     -> Result<()> {
         for (o, &x) in o32.iter_mut().zip(obs.iter()) {
             *o = x as f32;
         }
@@ -121,7 +125,10 @@ fn update(algo: &str, env_id: &str, updates: usize, config: Option<&str>, as_jso
     let secs = t0.elapsed().as_secs_f64();
     let ups = updates as f64 / secs;
     if as_json {
-        println!("{}", json!({"algo": algo, "env": env_id, "updates_per_s": ups, "env_steps_per_s": ups, "updates": updates, "seconds": secs}));
+        println!(
+            "{}",
+            json!({"algo": algo, "env": env_id, "updates_per_s": ups, "env_steps_per_s": ups, "updates": updates, "seconds": secs})
+        );
     } else {
         println!("{algo} on {env_id}: {ups:.1} updates/s (one env step each)");
     }
@@ -167,7 +174,11 @@ fn sim(id: &str, steps: usize, k: usize, threads: usize, as_json: bool) -> Resul
 /// `rl::util::uniform_action` into a buffer: uniform in the space, U(-1, 1) where unbounded.
 fn uniform_action_into(rng: &mut impl Rng, space: &robots::BoxSpace, out: &mut [f64]) {
     for ((o, &lo), &hi) in out.iter_mut().zip(&space.low).zip(&space.high) {
-        *o = if lo.is_finite() && hi.is_finite() && hi > lo { rng.random_range(lo..hi) } else { rng.random_range(-1.0..1.0) };
+        *o = if lo.is_finite() && hi.is_finite() && hi > lo {
+            rng.random_range(lo..hi)
+        } else {
+            rng.random_range(-1.0..1.0)
+        };
     }
 }
 

@@ -111,7 +111,16 @@ impl ReplayBuffer {
     /// Add env `env`'s transition (obs, act, rew, next_obs); `terminated` ends the episode without
     /// bootstrap, `ended` (terminated or truncated) says the next stored obs starts a new episode.
     #[allow(clippy::too_many_arguments)]
-    pub fn add(&mut self, env: usize, obs: &[f64], act: &[f64], rew: f64, next_obs: &[f64], terminated: bool, ended: bool) -> Result<(), BufferError> {
+    pub fn add(
+        &mut self,
+        env: usize,
+        obs: &[f64],
+        act: &[f64],
+        rew: f64,
+        next_obs: &[f64],
+        terminated: bool,
+        ended: bool,
+    ) -> Result<(), BufferError> {
         let (od, ad) = (self.obs_dim, self.act_dim);
         for (field, v, want) in [("obs", obs, od), ("action", act, ad), ("next_obs", next_obs, od)] {
             if v.len() != want {
@@ -309,8 +318,14 @@ mod tests {
     #[test]
     fn refuses_non_finite_values() {
         let mut buf = ReplayBuffer::new(10, 1, 2, 1);
-        assert_eq!(buf.add(0, &[0.0, f64::NAN], &[0.0], 0.0, &[0.0, 0.0], false, false), Err(BufferError::NotFinite { env: 0, field: "obs" }));
-        assert_eq!(buf.add(0, &[0.0, 0.0], &[0.0], f64::INFINITY, &[0.0, 0.0], false, false), Err(BufferError::NotFinite { env: 0, field: "reward" }));
+        assert_eq!(
+            buf.add(0, &[0.0, f64::NAN], &[0.0], 0.0, &[0.0, 0.0], false, false),
+            Err(BufferError::NotFinite { env: 0, field: "obs" })
+        );
+        assert_eq!(
+            buf.add(0, &[0.0, 0.0], &[0.0], f64::INFINITY, &[0.0, 0.0], false, false),
+            Err(BufferError::NotFinite { env: 0, field: "reward" })
+        );
         assert!(buf.add(0, &[0.0], &[0.0], 0.0, &[0.0, 0.0], false, false).is_err());
         assert!(buf.is_empty());
     }

@@ -114,7 +114,10 @@ mod tests {
         let c = TrainConfig::default_config();
         assert_eq!((c.env.as_str(), c.algo.as_str(), c.steps), ("Hopper-v4", "otr", 300_000));
         let o = &c.otr;
-        assert_eq!((o.gamma, o.lr_pi, o.lr_q, o.batch_size, o.n_action_samples, o.polyak, o.window), (0.99, 1e-3, 1e-3, 256, 50, 0.995, 200));
+        assert_eq!(
+            (o.gamma, o.lr_pi, o.lr_q, o.batch_size, o.n_action_samples, o.polyak, o.window),
+            (0.99, 1e-3, 1e-3, 256, 50, 0.995, 200)
+        );
         assert_eq!(o.hidden, vec![256, 256]);
         assert_eq!((c.start_steps, c.update_after), (10_000, 1000));
     }

@@ -39,23 +39,51 @@ pub fn run(id: &str, kwargs: &str, as_json: bool) -> Result<()> {
         println!("{d}");
         return Ok(());
     }
-    println!("{id}: timestep {} x frame_skip {} = dt {}, {:?}, obs {}, action {}, nq {}, nv {}",
-        m.opt.timestep, frame_skip, env.dt(), m.opt.integrator, env.obs_dim(), env.action_dim(), m.nq, m.nv);
+    println!(
+        "{id}: timestep {} x frame_skip {} = dt {}, {:?}, obs {}, action {}, nq {}, nv {}",
+        m.opt.timestep,
+        frame_skip,
+        env.dt(),
+        m.opt.integrator,
+        env.obs_dim(),
+        env.action_dim(),
+        m.nq,
+        m.nv
+    );
     println!("bodies:");
     for b in &m.bodies {
         let l = &m.links[b.link];
-        println!("  {:<14} mass {:>10.6}  inertia [{:.6}, {:.6}, {:.6}]  com [{:.4}, {:.4}, {:.4}]", b.name, b.mass,
-            b.principal_inertia.x, b.principal_inertia.y, b.principal_inertia.z, l.com.x, l.com.y, l.com.z);
+        println!(
+            "  {:<14} mass {:>10.6}  inertia [{:.6}, {:.6}, {:.6}]  com [{:.4}, {:.4}, {:.4}]",
+            b.name,
+            b.mass,
+            b.principal_inertia.x,
+            b.principal_inertia.y,
+            b.principal_inertia.z,
+            l.com.x,
+            l.com.y,
+            l.com.z
+        );
     }
     println!("joints:");
     for j in &m.joints {
         let range = if j.limited { format!("[{:.4}, {:.4}]", j.range[0], j.range[1]) } else { "unlimited".into() };
-        println!("  {:<14} {:<6} {:<20} damping {} armature {} stiffness {}", j.name, j.kind.name(), range,
-            m.dof_damping[j.dof_adr], m.dof_armature[j.dof_adr], j.stiffness);
+        println!(
+            "  {:<14} {:<6} {:<20} damping {} armature {} stiffness {}",
+            j.name,
+            j.kind.name(),
+            range,
+            m.dof_damping[j.dof_adr],
+            m.dof_armature[j.dof_adr],
+            j.stiffness
+        );
     }
     println!("actuators:");
     for a in &m.actuators {
-        println!("  {:<14} on {:<14} gear {} ctrlrange [{}, {}]", a.name, m.joints[a.joint].name, a.gear, a.ctrlrange[0], a.ctrlrange[1]);
+        println!(
+            "  {:<14} on {:<14} gear {} ctrlrange [{}, {}]",
+            a.name, m.joints[a.joint].name, a.gear, a.ctrlrange[0], a.ctrlrange[1]
+        );
     }
     Ok(())
 }

@@ -111,7 +111,10 @@ impl ExportedPolicy {
             if t.dtype() != Dtype::F32 {
                 bail!("tensor '{name}' is {:?}, expected F32", t.dtype());
             }
-            Ok((t.shape().to_vec(), t.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect()))
+            Ok((
+                t.shape().to_vec(),
+                t.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect(),
+            ))
         };
         let mut layers = Vec::new();
         let mut l = 0;
@@ -127,7 +130,9 @@ impl ExportedPolicy {
             }
         }
         let get = |k: &str| meta.get(k).cloned().ok_or_else(|| anyhow!("metadata '{k}' missing"));
-        let list = |k: &str| -> Result<Vec<f64>> { serde_json::from_str(&get(k)?).with_context(|| format!("metadata '{k}' is not a JSON list of numbers")) };
+        let list = |k: &str| -> Result<Vec<f64>> {
+            serde_json::from_str(&get(k)?).with_context(|| format!("metadata '{k}' is not a JSON list of numbers"))
+        };
         let (low, high) = (list("action_low")?, list("action_high")?);
         let act = layers.last().unwrap().1.len();
         if low.len() != act || high.len() != act {

@@ -51,8 +51,18 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.cmd {
         None => train(TrainArgs {
-            env: None, algo: None, steps: None, seed: None, out: None, config: None, envs: None,
-            start_steps: None, update_after: None, eval_every: None, print_config: false, quiet: false,
+            env: None,
+            algo: None,
+            steps: None,
+            seed: None,
+            out: None,
+            config: None,
+            envs: None,
+            start_steps: None,
+            update_after: None,
+            eval_every: None,
+            print_config: false,
+            quiet: false,
         }),
         Some(Cmd::Envs { json }) => envs(json),
         Some(Cmd::Describe { env, kwargs, json }) => describe::run(&env, &kwargs, json),
@@ -129,14 +139,30 @@ fn train_config(a: &TrainArgs) -> Result<rl::config::TrainConfig> {
         Some(p) => rl::config::TrainConfig::from_file(p)?,
         None => rl::config::TrainConfig::default_config(),
     };
-    if let Some(v) = &a.env { cfg.env = v.clone(); }
-    if let Some(v) = &a.algo { cfg.algo = v.clone(); }
-    if let Some(v) = a.steps { cfg.steps = v; }
-    if let Some(v) = a.seed { cfg.seed = v; }
-    if let Some(v) = a.envs { cfg.envs = v; }
-    if let Some(v) = a.start_steps { cfg.start_steps = v; }
-    if let Some(v) = a.update_after { cfg.update_after = v; }
-    if let Some(v) = a.eval_every { cfg.eval_every = v; }
+    if let Some(v) = &a.env {
+        cfg.env = v.clone();
+    }
+    if let Some(v) = &a.algo {
+        cfg.algo = v.clone();
+    }
+    if let Some(v) = a.steps {
+        cfg.steps = v;
+    }
+    if let Some(v) = a.seed {
+        cfg.seed = v;
+    }
+    if let Some(v) = a.envs {
+        cfg.envs = v;
+    }
+    if let Some(v) = a.start_steps {
+        cfg.start_steps = v;
+    }
+    if let Some(v) = a.update_after {
+        cfg.update_after = v;
+    }
+    if let Some(v) = a.eval_every {
+        cfg.eval_every = v;
+    }
     cfg.validate()?;
     robots::make(&cfg.env, &cfg.env_kwargs)?;
     Ok(cfg)
@@ -149,7 +175,14 @@ fn train(a: TrainArgs) -> Result<()> {
         return Ok(());
     }
     let out = a.out.clone().unwrap_or_else(|| rl::train::default_run_dir(&cfg));
-    println!("rl train: {} on {} for {} env steps (seed {}), into {}/", cfg.algo, cfg.env, cfg.steps, cfg.seed, out.display());
+    println!(
+        "rl train: {} on {} for {} env steps (seed {}), into {}/",
+        cfg.algo,
+        cfg.env,
+        cfg.steps,
+        cfg.seed,
+        out.display()
+    );
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let s2 = stop.clone();
     let _ = ctrlc::set_handler(move || {
@@ -162,7 +195,11 @@ fn train(a: TrainArgs) -> Result<()> {
         summary.steps,
         summary.last_eval.map_or("-".into(), |(m, s)| format!("{m:.1} ± {s:.1}")),
         summary.best_eval.map_or("-".into(), |b| format!("{b:.1}")),
-        if summary.dropped_unstable > 0 { format!(", {} unstable transitions kept out of the buffer", summary.dropped_unstable) } else { String::new() }
+        if summary.dropped_unstable > 0 {
+            format!(", {} unstable transitions kept out of the buffer", summary.dropped_unstable)
+        } else {
+            String::new()
+        }
     );
     if summary.interrupted {
         std::process::exit(130);
@@ -182,7 +219,14 @@ fn eval(a: EvalArgs) -> Result<()> {
     let policy = rl::export::ExportedPolicy::load(&policy_path)?;
     let mut e = robots::make_default(&env)?;
     if e.obs_dim() != policy.obs_dim() || e.action_dim() != policy.act_dim() {
-        bail!("{}: policy maps {} observations to {} actions, {env} has {} and {}", policy_path.display(), policy.obs_dim(), policy.act_dim(), e.obs_dim(), e.action_dim());
+        bail!(
+            "{}: policy maps {} observations to {} actions, {env} has {} and {}",
+            policy_path.display(),
+            policy.obs_dim(),
+            policy.act_dim(),
+            e.obs_dim(),
+            e.action_dim()
+        );
     }
     let mut returns = Vec::new();
     for ep in 0..a.episodes {
@@ -201,7 +245,10 @@ fn eval(a: EvalArgs) -> Result<()> {
     let mean = returns.iter().sum::<f64>() / returns.len() as f64;
     let std = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / returns.len() as f64).sqrt();
     if a.json {
-        println!("{}", serde_json::json!({"env": env, "episodes": a.episodes, "mean_return": mean, "std_return": std, "returns": returns}));
+        println!(
+            "{}",
+            serde_json::json!({"env": env, "episodes": a.episodes, "mean_return": mean, "std_return": std, "returns": returns})
+        );
     } else {
         println!("{env}: {} episodes, mean return {mean:.2} ± {std:.2}", a.episodes);
     }
@@ -213,7 +260,11 @@ fn envs(json: bool) -> Result<()> {
     for id in robots::ENV_IDS {
         let env = robots::make_default(id)?;
         if json {
-            writeln!(out, "{}", serde_json::json!({"id": id, "obs_dim": env.obs_dim(), "action_dim": env.action_dim(), "dt": env.dt()}))?;
+            writeln!(
+                out,
+                "{}",
+                serde_json::json!({"id": id, "obs_dim": env.obs_dim(), "action_dim": env.action_dim(), "dt": env.dt()})
+            )?;
         } else {
             writeln!(out, "{id:<16} obs {:>4}  action {:>3}  dt {}", env.obs_dim(), env.action_dim(), env.dt())?;
         }

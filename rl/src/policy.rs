@@ -70,7 +70,15 @@ pub struct PolicyWorkspace {
 }
 
 impl SquashedGaussian {
-    pub fn new(obs_dim: usize, hidden: &[usize], low: &[f64], high: &[f64], log_std: LogStd, lr: f32, rng: &mut impl Rng) -> Self {
+    pub fn new(
+        obs_dim: usize,
+        hidden: &[usize],
+        low: &[f64],
+        high: &[f64],
+        log_std: LogStd,
+        lr: f32,
+        rng: &mut impl Rng,
+    ) -> Self {
         let act_dim = low.len();
         let heads = match log_std {
             LogStd::StateDependent => 2 * act_dim,
@@ -229,7 +237,8 @@ mod tests {
     #[test]
     fn log_prob_matches_the_numeric_change_of_variables() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-        let p = SquashedGaussian::new(3, &[8], &[-2.0], &[3.0], LogStd::StateIndependent { init: -0.3 }, 1e-3, &mut rng);
+        let p =
+            SquashedGaussian::new(3, &[8], &[-2.0], &[3.0], LogStd::StateIndependent { init: -0.3 }, 1e-3, &mut rng);
         let (mu, ls) = ([0.4f32], [-0.3f32]);
         let sigma = ls[0].exp() as f64;
         // Density of a by finite differences of the CDF: a(u) is monotone, F_a(a(u)) = Phi((u - mu)/sigma).
@@ -238,7 +247,8 @@ mod tests {
         for &eps in &[-2.0f32, -0.7, 0.0, 0.3, 1.5] {
             let u = mu[0] as f64 + sigma * eps as f64;
             let h = 1e-5;
-            let dens = (phi((u + h - mu[0] as f64) / sigma) - phi((u - h - mu[0] as f64) / sigma)) / (a_of(u + h) - a_of(u - h));
+            let dens = (phi((u + h - mu[0] as f64) / sigma) - phi((u - h - mu[0] as f64) / sigma))
+                / (a_of(u + h) - a_of(u - h));
             let lp = p.log_prob(&mu, &ls, &[eps]) as f64;
             assert!((lp - dens.ln()).abs() < 1e-3, "eps {eps}: {lp} vs {}", dens.ln());
         }
@@ -270,7 +280,11 @@ mod tests {
             }
         }
         let v = 2.0 / std::f64::consts::PI.sqrt() * sum;
-        if x < 0.0 { -v } else { v }
+        if x < 0.0 {
+            -v
+        } else {
+            v
+        }
     }
 
     #[test]

@@ -37,8 +37,11 @@ pub fn run(a: ReplayArgs) -> Result<()> {
     let mut text = json!({"format": "replay/1", "env": trace.header.env, "mode": mode}).to_string();
     text.push('\n');
     for o in &ours {
-        text.push_str(&json!({"next_qpos": o.next_qpos, "next_qvel": o.next_qvel, "next_obs": o.next_obs,
-                              "reward": o.reward, "terminated": o.terminated}).to_string());
+        text.push_str(
+            &json!({"next_qpos": o.next_qpos, "next_qvel": o.next_qvel, "next_obs": o.next_obs,
+                              "reward": o.reward, "terminated": o.terminated})
+            .to_string(),
+        );
         text.push('\n');
     }
     match &a.out {

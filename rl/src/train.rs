@@ -25,7 +25,8 @@ pub enum Learner {
 
 impl Learner {
     pub fn new(cfg: &TrainConfig, obs_dim: usize, low: &[f64], high: &[f64], rng: &mut impl Rng) -> Result<Self> {
-        let threads = if cfg.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { cfg.threads };
+        let threads =
+            if cfg.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { cfg.threads };
         Ok(match cfg.algo.as_str() {
             "otr" => {
                 let mut o = Otr::new(cfg.otr.clone(), obs_dim, low, high, rng).map_err(anyhow::Error::msg)?;
@@ -61,7 +62,13 @@ impl Learner {
 
 /// Mean and standard deviation of `episodes` deterministic episodes, run in parallel on their
 /// own envs (instance i seeded `seed + i`).
-pub fn evaluate(policy: &SquashedGaussian, env: &str, kwargs: &serde_json::Map<String, serde_json::Value>, episodes: usize, seed: u64) -> Result<(f64, f64)> {
+pub fn evaluate(
+    policy: &SquashedGaussian,
+    env: &str,
+    kwargs: &serde_json::Map<String, serde_json::Value>,
+    episodes: usize,
+    seed: u64,
+) -> Result<(f64, f64)> {
     let mut venv = VecEnv::new(env, kwargs, episodes)?;
     venv.reset(Some(seed));
     let (od, ad) = (venv.obs_dim(), venv.action_dim());
@@ -109,7 +116,8 @@ pub struct RunSummary {
     pub dropped_unstable: usize,
 }
 
-const CSV_HEADER: &str = "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,train_return,bytes_per_transition";
+const CSV_HEADER: &str =
+    "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,train_return,bytes_per_transition";
 
 /// Train from scratch into `out`.
 pub fn run(cfg: &TrainConfig, out: &Path, opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
@@ -129,7 +137,8 @@ pub fn run(cfg: &TrainConfig, out: &Path, opts: &RunOptions, stop: Arc<AtomicBoo
     let mut batch = Batch::new(learner.batch_size(), od, ad);
     let mut pw: PolicyWorkspace = learner.policy().workspace(k);
 
-    let mut csv = std::fs::File::create(out.join("metrics.csv")).with_context(|| format!("cannot create {}", out.join("metrics.csv").display()))?;
+    let mut csv = std::fs::File::create(out.join("metrics.csv"))
+        .with_context(|| format!("cannot create {}", out.join("metrics.csv").display()))?;
     writeln!(csv, "{CSV_HEADER}")?;
     let bar = if opts.progress { Some(progress_bar(cfg.steps as u64)) } else { None };
     let t0 = Instant::now();
@@ -170,7 +179,15 @@ pub fn run(cfg: &TrainConfig, out: &Path, opts: &RunOptions, stop: Arc<AtomicBoo
             } else {
                 let o = &prev_obs[i * od..(i + 1) * od];
                 buffer
-                    .add(i, o, &act[i * ad..(i + 1) * ad], venv.rewards()[i], venv.final_obs_row(i), venv.terminated()[i], venv.done(i))
+                    .add(
+                        i,
+                        o,
+                        &act[i * ad..(i + 1) * ad],
+                        venv.rewards()[i],
+                        venv.final_obs_row(i),
+                        venv.terminated()[i],
+                        venv.done(i),
+                    )
                     .with_context(|| format!("step {step}: env {i} produced a transition the buffer refuses"))?;
             }
             if venv.done(i) {
@@ -207,7 +224,11 @@ pub fn run(cfg: &TrainConfig, out: &Path, opts: &RunOptions, stop: Arc<AtomicBoo
             let now = Instant::now();
             let fps = (step - last_fps_t.1) as f64 / now.duration_since(last_fps_t.0).as_secs_f64().max(1e-9);
             last_fps_t = (now, step);
-            let train_ret = if recent_returns.is_empty() { f64::NAN } else { recent_returns.iter().sum::<f64>() / recent_returns.len() as f64 };
+            let train_ret = if recent_returns.is_empty() {
+                f64::NAN
+            } else {
+                recent_returns.iter().sum::<f64>() / recent_returns.len() as f64
+            };
             writeln!(
                 csv,
                 "{step},{:.3},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{:.1},{episodes},{:.4},{:.1}",
@@ -257,15 +278,20 @@ fn write_checkpoint(out: &Path, cfg: &TrainConfig, step: usize, learner: &Learne
     let dir = out.join("checkpoint");
     std::fs::create_dir_all(&dir)?;
     ExportedPolicy::from_policy(learner.policy(), &cfg.env, &cfg.algo).save(&dir.join("policy.safetensors"))?;
-    crate::util::write_atomic(&dir.join("state.json"), serde_json::json!({"step": step, "env": cfg.env, "algo": cfg.algo}).to_string().as_bytes())?;
+    crate::util::write_atomic(
+        &dir.join("state.json"),
+        serde_json::json!({"step": step, "env": cfg.env, "algo": cfg.algo}).to_string().as_bytes(),
+    )?;
     Ok(())
 }
 
 fn progress_bar(total: u64) -> indicatif::ProgressBar {
     let b = indicatif::ProgressBar::new(total);
     b.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     b
 }

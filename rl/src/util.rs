@@ -16,7 +16,13 @@ pub fn uniform_action(rng: &mut impl Rng, space: &robots::BoxSpace) -> Vec<f64> 
         .low
         .iter()
         .zip(&space.high)
-        .map(|(&lo, &hi)| if lo.is_finite() && hi.is_finite() && hi > lo { rng.random_range(lo..hi) } else { rng.random_range(-1.0..1.0) })
+        .map(|(&lo, &hi)| {
+            if lo.is_finite() && hi.is_finite() && hi > lo {
+                rng.random_range(lo..hi)
+            } else {
+                rng.random_range(-1.0..1.0)
+            }
+        })
         .collect()
 }
 

@@ -14,7 +14,9 @@ fn data(name: &str) -> String {
 fn trace_text() -> String {
     use std::io::Read;
     let mut s = String::new();
-    flate2::read::GzDecoder::new(std::fs::File::open(data("Hopper-v4.trace.jsonl.gz")).unwrap()).read_to_string(&mut s).unwrap();
+    flate2::read::GzDecoder::new(std::fs::File::open(data("Hopper-v4.trace.jsonl.gz")).unwrap())
+        .read_to_string(&mut s)
+        .unwrap();
     s
 }
 
@@ -28,7 +30,8 @@ fn tmp(name: &str) -> std::path::PathBuf {
 fn envs_lists_ids_with_dims() {
     let o = rl(&["envs", "--json"]);
     assert!(o.status.success());
-    let lines: Vec<serde_json::Value> = String::from_utf8(o.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8(o.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     let hopper = lines.iter().find(|v| v["id"] == "Hopper-v4").expect("Hopper-v4 listed");
     assert_eq!(hopper["obs_dim"], 11);
     assert_eq!(hopper["action_dim"], 3);

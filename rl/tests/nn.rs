@@ -9,8 +9,8 @@ use std::cell::Cell;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rl::nn::{
-    clip_grad_norm, linear_bound, polyak_update, sgemm, Activation, Adam, AdamConfig, Backend, GemmConfig, GradMode, MatMut, MatRef, Mlp,
-    MlpWorkspace,
+    clip_grad_norm, linear_bound, polyak_update, sgemm, Activation, Adam, AdamConfig, Backend, GemmConfig, GradMode,
+    MatMut, MatRef, Mlp, MlpWorkspace,
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -133,7 +133,17 @@ fn step_for(hidden: Activation) -> f32 {
 
 /// `C = alpha A B + beta C` in f64, on the same strided views.
 #[allow(clippy::too_many_arguments)]
-fn gemm_f64(alpha: f32, a: &[f32], (m, k): (usize, usize), a_t: bool, b: &[f32], n: usize, b_t: bool, beta: f32, c: &[f32]) -> Vec<f64> {
+fn gemm_f64(
+    alpha: f32,
+    a: &[f32],
+    (m, k): (usize, usize),
+    a_t: bool,
+    b: &[f32],
+    n: usize,
+    b_t: bool,
+    beta: f32,
+    c: &[f32],
+) -> Vec<f64> {
     let at = |i: usize, p: usize| if a_t { a[p * m + i] } else { a[i * k + p] } as f64;
     let bt = |p: usize, j: usize| if b_t { b[j * k + p] } else { b[p * n + j] } as f64;
     let mut out = vec![0.0; m * n];
@@ -150,7 +160,17 @@ fn gemm_f64(alpha: f32, a: &[f32], (m, k): (usize, usize), a_t: bool, b: &[f32],
 #[test]
 fn sgemm_backends_match_f64_reference() {
     let mut r = rng(1);
-    let shapes = [(1, 1, 1), (3, 5, 7), (17, 33, 9), (64, 64, 64), (130, 70, 45), (200, 3, 257), (5, 0, 4), (0, 4, 4), (6, 4, 0)];
+    let shapes = [
+        (1, 1, 1),
+        (3, 5, 7),
+        (17, 33, 9),
+        (64, 64, 64),
+        (130, 70, 45),
+        (200, 3, 257),
+        (5, 0, 4),
+        (0, 4, 4),
+        (6, 4, 0),
+    ];
     for backend in [Backend::Gemm, Backend::MatrixMultiply, Backend::Reference] {
         for threads in [1, 2, 3] {
             for &(m, n, k) in &shapes {
@@ -186,7 +206,14 @@ fn sgemm_on_column_blocks() {
     for backend in [Backend::Gemm, Backend::MatrixMultiply, Backend::Reference] {
         let mut c = vec![7.0f32; 7 * 9];
         let a = MatRef::strided(&big_a[3..], 7, 4, 10, 1);
-        sgemm(GemmConfig { backend, threads: 1 }, 1.0, a, MatRef::new(&b, 4, 3), 0.0, MatMut::strided(&mut c[2..], 7, 3, 9));
+        sgemm(
+            GemmConfig { backend, threads: 1 },
+            1.0,
+            a,
+            MatRef::new(&b, 4, 3),
+            0.0,
+            MatMut::strided(&mut c[2..], 7, 3, 9),
+        );
         for i in 0..7 {
             for j in 0..9 {
                 let got = c[i * 9 + j];
@@ -240,7 +267,12 @@ fn mlp_gradients_match_finite_differences() {
     grad_check_plain(Activation::Tanh, Activation::Tanh, GemmConfig::default(), 11);
     grad_check_plain(Activation::Relu, Activation::Identity, GemmConfig::default(), 12);
     grad_check_plain(Activation::Relu, Activation::Tanh, reference_gemm(), 13);
-    grad_check_plain(Activation::Relu, Activation::Identity, GemmConfig { backend: Backend::MatrixMultiply, threads: 1 }, 14);
+    grad_check_plain(
+        Activation::Relu,
+        Activation::Identity,
+        GemmConfig { backend: Backend::MatrixMultiply, threads: 1 },
+        14,
+    );
 }
 
 fn grad_check_split(hidden: Activation, gemm: GemmConfig, seed: u64) {
@@ -338,19 +370,27 @@ fn forward_split_equals_forward_on_concatenated_inputs() {
         let states = uniform(&mut r, n_states * ds, 2.0);
         let actions = uniform(&mut r, rows * da, 1.0);
         let concat: Vec<f32> = (0..rows)
-            .flat_map(|row| states[(row / n_per_state) * ds..(row / n_per_state + 1) * ds].iter().chain(&actions[row * da..(row + 1) * da]).copied())
+            .flat_map(|row| {
+                states[(row / n_per_state) * ds..(row / n_per_state + 1) * ds]
+                    .iter()
+                    .chain(&actions[row * da..(row + 1) * da])
+                    .copied()
+            })
             .collect();
         let c = uniform(&mut r, rows, 1.0);
 
         let split_out = mlp.forward_split(&mut ws, &states, &actions, n_per_state).to_vec();
         mlp.backward_with_input_grad(&mut ws, &c, GradMode::Overwrite);
-        let (split_grads, d_states, d_actions) = (mlp.grads().to_vec(), ws.state_grad().to_vec(), ws.action_grad().to_vec());
+        let (split_grads, d_states, d_actions) =
+            (mlp.grads().to_vec(), ws.state_grad().to_vec(), ws.action_grad().to_vec());
 
         let plain_out = mlp.forward(&mut ws, &concat).to_vec();
         mlp.backward_with_input_grad(&mut ws, &c, GradMode::Overwrite);
         let (plain_grads, dx) = (mlp.grads().to_vec(), ws.input_grad().to_vec());
 
-        let close = |a: f32, b: f32, what: &str| assert!((a - b).abs() <= 1e-4 * (1.0 + a.abs().max(b.abs())), "{gemm:?} {what}: split {a} vs plain {b}");
+        let close = |a: f32, b: f32, what: &str| {
+            assert!((a - b).abs() <= 1e-4 * (1.0 + a.abs().max(b.abs())), "{gemm:?} {what}: split {a} vs plain {b}")
+        };
         split_out.iter().zip(&plain_out).for_each(|(&a, &b)| close(a, b, "output"));
         split_grads.iter().zip(&plain_grads).for_each(|(&a, &b)| close(a, b, "param grad"));
         for row in 0..rows {
@@ -374,7 +414,8 @@ fn two_threads_match_one_thread() {
     let (ds, da, n_states, n_per_state) = (11, 3, 64, 50);
     let rows = n_states * n_per_state;
     let mut mlp = Mlp::new(&[ds + da, 64, 64, 1], Activation::Relu, Activation::Identity, &mut r);
-    let (states, actions, c) = (uniform(&mut r, n_states * ds, 1.0), uniform(&mut r, rows * da, 1.0), uniform(&mut r, rows, 1.0));
+    let (states, actions, c) =
+        (uniform(&mut r, n_states * ds, 1.0), uniform(&mut r, rows * da, 1.0), uniform(&mut r, rows, 1.0));
     let x = uniform(&mut r, rows * (ds + da), 1.0);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
     let mut results = Vec::new();

@@ -109,12 +109,20 @@ impl Ant {
         k.finish()?;
         let model = load_model(&id, "ant", xml.as_deref())?;
         if let Some(name) = main_body_name {
-            p.main_body = model.body_id(&name).ok_or_else(|| EnvError::Kwarg { env: id.clone(), key: "main_body".into(), msg: format!("no body named '{name}'") })?;
+            p.main_body = model.body_id(&name).ok_or_else(|| EnvError::Kwarg {
+                env: id.clone(),
+                key: "main_body".into(),
+                msg: format!("no body named '{name}'"),
+            })?;
         } else if version == Version::V4 {
             p.main_body = model.body_id("torso").expect("ant has a torso");
         }
         if p.main_body == 0 || p.main_body >= model.bodies.len() {
-            return Err(EnvError::Kwarg { env: id, key: "main_body".into(), msg: format!("body id {} out of range 1..{}", p.main_body, model.bodies.len()) });
+            return Err(EnvError::Kwarg {
+                env: id,
+                key: "main_body".into(),
+                msg: format!("body id {} out of range 1..{}", p.main_body, model.bodies.len()),
+            });
         }
         let derived = Derived::new(&model);
         let nb = model.bodies.len();
@@ -215,7 +223,8 @@ impl Env for Ant {
         self.base.begin_reset(seed);
         let s = self.p.reset_noise_scale;
         let (nq, nv) = (self.base.model.nq, self.base.model.nv);
-        let qpos: Vec<f64> = self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
+        let qpos: Vec<f64> =
+            self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
         let qvel: Vec<f64> = self.base.normal(s, nv).iter().zip(&self.base.init_qvel).map(|(n, q)| q + n).collect();
         self.base.set_state(&qpos, &qvel).expect("reset state is finite and sized");
         self.cfrc_ext.iter_mut().for_each(|f| *f = [0.0; 6]);
@@ -234,7 +243,13 @@ impl Env for Ant {
         self.cfrc_ext.copy_from_slice(&self.derived.cfrc_ext);
         let (reward, terminated, mut info) = self.reward(before, action);
         info.unstable = !stable;
-        Ok(Step { obs: self.obs(), reward: if stable { reward } else { 0.0 }, terminated: terminated || !stable, truncated: self.base.truncated(), info })
+        Ok(Step {
+            obs: self.obs(),
+            reward: if stable { reward } else { 0.0 },
+            terminated: terminated || !stable,
+            truncated: self.base.truncated(),
+            info,
+        })
     }
     /// After `set_state(prev)` the torso's xpos is its qpos position, which is what the step starts from.
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {

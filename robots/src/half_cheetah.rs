@@ -63,10 +63,8 @@ impl HalfCheetah {
             forward_reward_weight: k.f64("forward_reward_weight", d.forward_reward_weight)?,
             ctrl_cost_weight: k.f64("ctrl_cost_weight", d.ctrl_cost_weight)?,
             reset_noise_scale: k.f64("reset_noise_scale", d.reset_noise_scale)?,
-            exclude_current_positions_from_observation: k.bool(
-                "exclude_current_positions_from_observation",
-                d.exclude_current_positions_from_observation,
-            )?,
+            exclude_current_positions_from_observation: k
+                .bool("exclude_current_positions_from_observation", d.exclude_current_positions_from_observation)?,
         };
         k.ignore("render_mode");
         k.finish()?;
@@ -83,7 +81,9 @@ impl Env for HalfCheetah {
     crate::mujoco_env_plumbing!();
 
     fn observation_space(&self) -> BoxSpace {
-        BoxSpace::unbounded(self.base.model.nq + self.base.model.nv - usize::from(self.p.exclude_current_positions_from_observation))
+        BoxSpace::unbounded(
+            self.base.model.nq + self.base.model.nv - usize::from(self.p.exclude_current_positions_from_observation),
+        )
     }
 
     fn obs(&self) -> Vec<f64> {
@@ -96,7 +96,8 @@ impl Env for HalfCheetah {
         self.base.begin_reset(seed);
         let s = self.p.reset_noise_scale;
         let (nq, nv) = (self.base.model.nq, self.base.model.nv);
-        let qpos: Vec<f64> = self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
+        let qpos: Vec<f64> =
+            self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
         // Gaussian velocity noise: init_qvel + s * standard_normal(nv).
         let qvel: Vec<f64> = self.base.normal(s, nv).iter().zip(&self.base.init_qvel).map(|(n, q)| q + n).collect();
         self.base.set_state(&qpos, &qvel).expect("reset state is finite and sized");

@@ -237,8 +237,10 @@ impl Env for Humanoid {
         self.base.begin_reset(seed);
         let s = self.p.reset_noise_scale;
         let (nq, nv) = (self.base.model.nq, self.base.model.nv);
-        let qpos: Vec<f64> = self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
-        let qvel: Vec<f64> = self.base.uniform(-s, s, nv).iter().zip(&self.base.init_qvel).map(|(n, q)| q + n).collect();
+        let qpos: Vec<f64> =
+            self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
+        let qvel: Vec<f64> =
+            self.base.uniform(-s, s, nv).iter().zip(&self.base.init_qvel).map(|(n, q)| q + n).collect();
         self.base.set_state(&qpos, &qvel).expect("reset state is finite and sized");
         self.cfrc_ext.iter_mut().for_each(|f| *f = [0.0; 6]);
         let mut info = Info::default();
@@ -256,7 +258,13 @@ impl Env for Humanoid {
         self.cfrc_ext.copy_from_slice(&self.derived.cfrc_ext);
         let (reward, terminated, mut info) = self.reward(before, action);
         info.unstable = !stable;
-        Ok(Step { obs: self.obs(), reward: if stable { reward } else { 0.0 }, terminated: terminated || !stable, truncated: self.base.truncated(), info })
+        Ok(Step {
+            obs: self.obs(),
+            reward: if stable { reward } else { 0.0 },
+            terminated: terminated || !stable,
+            truncated: self.base.truncated(),
+            info,
+        })
     }
     /// Evaluates with the mass centre of `prev_qpos` (what a step started from `set_state` sees).
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {

@@ -94,8 +94,10 @@ impl Env for InvertedPendulum {
         self.base.begin_reset(seed);
         let s = self.p.reset_noise_scale;
         let (nq, nv) = (self.base.model.nq, self.base.model.nv);
-        let qpos: Vec<f64> = self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
-        let qvel: Vec<f64> = self.base.uniform(-s, s, nv).iter().zip(&self.base.init_qvel).map(|(n, q)| q + n).collect();
+        let qpos: Vec<f64> =
+            self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
+        let qvel: Vec<f64> =
+            self.base.uniform(-s, s, nv).iter().zip(&self.base.init_qvel).map(|(n, q)| q + n).collect();
         self.base.set_state(&qpos, &qvel).expect("reset state is finite and sized");
         (self.obs(), Info::default())
     }

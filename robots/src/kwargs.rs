@@ -43,7 +43,11 @@ impl<'a> Kwargs<'a> {
         self.used.insert(key.into());
         match self.map.get(key) {
             None => Ok(default),
-            Some(v) => v.as_u64().filter(|&n| n > 0).map(|n| n as usize).ok_or_else(|| self.err(key, format!("expected a positive integer, got {v}"))),
+            Some(v) => v
+                .as_u64()
+                .filter(|&n| n > 0)
+                .map(|n| n as usize)
+                .ok_or_else(|| self.err(key, format!("expected a positive integer, got {v}"))),
         }
     }
     pub fn bool(&mut self, key: &str, default: bool) -> Result<bool, EnvError> {
@@ -75,7 +79,11 @@ impl<'a> Kwargs<'a> {
     /// The model options Gymnasium's v5 envs take and v4 envs do not: `xml_file` (a .urdf of ours,
     /// or the env's default MJCF name), `frame_skip` and `default_camera_config` (no effect here).
     /// Returns (xml_file, frame_skip).
-    pub fn model_options(&mut self, version: crate::Version, default_frame_skip: usize) -> Result<(Option<String>, usize), EnvError> {
+    pub fn model_options(
+        &mut self,
+        version: crate::Version,
+        default_frame_skip: usize,
+    ) -> Result<(Option<String>, usize), EnvError> {
         match version {
             crate::Version::V5 => {
                 let xml = self.string("xml_file")?;

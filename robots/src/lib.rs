@@ -40,7 +40,22 @@ impl Version {
 }
 
 /// The registered ids, in the order `rl envs` lists them.
-pub const ENV_IDS: &[&str] = &["Hopper-v4", "Hopper-v5", "Walker2d-v4", "Walker2d-v5", "InvertedPendulum-v4", "InvertedPendulum-v5", "Swimmer-v4", "Swimmer-v5", "HalfCheetah-v4", "HalfCheetah-v5", "Ant-v4", "Ant-v5", "Humanoid-v4", "Humanoid-v5"];
+pub const ENV_IDS: &[&str] = &[
+    "Hopper-v4",
+    "Hopper-v5",
+    "Walker2d-v4",
+    "Walker2d-v5",
+    "InvertedPendulum-v4",
+    "InvertedPendulum-v5",
+    "Swimmer-v4",
+    "Swimmer-v5",
+    "HalfCheetah-v4",
+    "HalfCheetah-v5",
+    "Ant-v4",
+    "Ant-v5",
+    "Humanoid-v4",
+    "Humanoid-v5",
+];
 
 /// Build an env from its id and keyword parameters (a JSON object, as `gymnasium.make` kwargs).
 pub fn make(id: &str, kwargs: &serde_json::Map<String, serde_json::Value>) -> Result<Box<dyn Env>, EnvError> {
@@ -69,39 +84,28 @@ pub fn make_default(id: &str) -> Result<Box<dyn Env>, EnvError> {
 }
 
 /// The robot assets compiled into the binary: (name, URDF, sidecar).
-const ASSETS: &[(&str, &str, &str)] = &[(
-    "hopper",
-    include_str!("../../assets/urdf/hopper.urdf"),
-    include_str!("../../assets/urdf/hopper.toml"),
-), (
-    "walker2d",
-    include_str!("../../assets/urdf/walker2d.urdf"),
-    include_str!("../../assets/urdf/walker2d.toml"),
-), (
-    "walker2d_v5",
-    include_str!("../../assets/urdf/walker2d_v5.urdf"),
-    include_str!("../../assets/urdf/walker2d_v5.toml"),
-), (
-    "inverted_pendulum",
-    include_str!("../../assets/urdf/inverted_pendulum.urdf"),
-    include_str!("../../assets/urdf/inverted_pendulum.toml"),
-), (
-    "swimmer",
-    include_str!("../../assets/urdf/swimmer.urdf"),
-    include_str!("../../assets/urdf/swimmer.toml"),
-), (
-    "half_cheetah",
-    include_str!("../../assets/urdf/half_cheetah.urdf"),
-    include_str!("../../assets/urdf/half_cheetah.toml"),
-), (
-    "ant",
-    include_str!("../../assets/urdf/ant.urdf"),
-    include_str!("../../assets/urdf/ant.toml"),
-), (
-    "humanoid",
-    include_str!("../../assets/urdf/humanoid.urdf"),
-    include_str!("../../assets/urdf/humanoid.toml"),
-)];
+const ASSETS: &[(&str, &str, &str)] = &[
+    ("hopper", include_str!("../../assets/urdf/hopper.urdf"), include_str!("../../assets/urdf/hopper.toml")),
+    ("walker2d", include_str!("../../assets/urdf/walker2d.urdf"), include_str!("../../assets/urdf/walker2d.toml")),
+    (
+        "walker2d_v5",
+        include_str!("../../assets/urdf/walker2d_v5.urdf"),
+        include_str!("../../assets/urdf/walker2d_v5.toml"),
+    ),
+    (
+        "inverted_pendulum",
+        include_str!("../../assets/urdf/inverted_pendulum.urdf"),
+        include_str!("../../assets/urdf/inverted_pendulum.toml"),
+    ),
+    ("swimmer", include_str!("../../assets/urdf/swimmer.urdf"), include_str!("../../assets/urdf/swimmer.toml")),
+    (
+        "half_cheetah",
+        include_str!("../../assets/urdf/half_cheetah.urdf"),
+        include_str!("../../assets/urdf/half_cheetah.toml"),
+    ),
+    ("ant", include_str!("../../assets/urdf/ant.urdf"), include_str!("../../assets/urdf/ant.toml")),
+    ("humanoid", include_str!("../../assets/urdf/humanoid.urdf"), include_str!("../../assets/urdf/humanoid.toml")),
+];
 
 /// Load a robot's model: the built-in asset, or a URDF file (with its `.toml` sidecar beside it)
 /// when `xml_file` names one. Gymnasium's default MJCF file name selects the built-in asset.

@@ -103,7 +103,11 @@ impl Trace {
             Some("mujoco-trace/1") => {}
             other => return Err(err(h0 + 1, format!("header format is {other:?}, expected \"mujoco-trace/1\""))),
         }
-        let env_id = raw.get("env").and_then(Value::as_str).ok_or_else(|| err(h0 + 1, "header has no 'env'".into()))?.to_string();
+        let env_id = raw
+            .get("env")
+            .and_then(Value::as_str)
+            .ok_or_else(|| err(h0 + 1, "header has no 'env'".into()))?
+            .to_string();
         let kwargs = match raw.get("kwargs") {
             None | Some(Value::Null) => Map::new(),
             Some(Value::Object(m)) => m.clone(),
@@ -116,7 +120,11 @@ impl Trace {
             let ln = i + 1;
             let v: Value = serde_json::from_str(l).map_err(|e| err(ln, format!("malformed JSON: {e}")))?;
             let o = v.as_object().ok_or_else(|| err(ln, "not a JSON object".into()))?;
-            let int = |k: &str| o.get(k).and_then(Value::as_i64).ok_or_else(|| err(ln, format!("field '{k}' missing or not an integer")));
+            let int = |k: &str| {
+                o.get(k)
+                    .and_then(Value::as_i64)
+                    .ok_or_else(|| err(ln, format!("field '{k}' missing or not an integer")))
+            };
             let vecf = |k: &str, n: usize| vector(o, k, Some(n)).map_err(|m| err(ln, m));
             lines.push(TraceLine {
                 line_no: ln,
@@ -125,8 +133,15 @@ impl Trace {
                 qpos: vecf("qpos", nq)?,
                 qvel: vecf("qvel", nv)?,
                 action: vecf("action", nu)?,
-                reward: o.get("reward").and_then(Value::as_f64).filter(|r| r.is_finite()).ok_or_else(|| err(ln, "field 'reward' missing or not a finite number".into()))?,
-                terminated: o.get("terminated").and_then(Value::as_bool).ok_or_else(|| err(ln, "field 'terminated' missing or not a boolean".into()))?,
+                reward: o
+                    .get("reward")
+                    .and_then(Value::as_f64)
+                    .filter(|r| r.is_finite())
+                    .ok_or_else(|| err(ln, "field 'reward' missing or not a finite number".into()))?,
+                terminated: o
+                    .get("terminated")
+                    .and_then(Value::as_bool)
+                    .ok_or_else(|| err(ln, "field 'terminated' missing or not a boolean".into()))?,
                 next_qpos: vecf("next_qpos", nq)?,
                 next_qvel: vecf("next_qvel", nv)?,
                 next_obs: vecf("next_obs", no)?,

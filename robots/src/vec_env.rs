@@ -165,7 +165,8 @@ impl VecEnv {
     fn with_pool(envs: Vec<Box<dyn Env>>, pool: Pool) -> Result<VecEnv, EnvError> {
         let bad = |msg: String| EnvError::Kwarg { env: "VecEnv".into(), key: "envs".into(), msg };
         let first = envs.first().ok_or_else(|| bad("a VecEnv needs at least one instance".into()))?;
-        let (id, observation_space, action_space) = (first.id().to_string(), first.observation_space(), first.action_space());
+        let (id, observation_space, action_space) =
+            (first.id().to_string(), first.observation_space(), first.action_space());
         let (obs_dim, action_dim) = (observation_space.dim(), action_space.dim());
         if let Some(e) = envs.iter().find(|e| e.id() != id || e.obs_dim() != obs_dim || e.action_dim() != action_dim) {
             return Err(bad(format!(
@@ -417,7 +418,11 @@ fn parallel(pool: &Pool, k: usize) -> bool {
 }
 
 /// Reset instance `i` (seed `seed + i`) into its rows of the batch buffers.
-fn reset_one(i: usize, seed: Option<u64>, (inst, obs, final_obs, info): (&mut Instance, &mut [f64], &mut [f64], &mut Info)) {
+fn reset_one(
+    i: usize,
+    seed: Option<u64>,
+    (inst, obs, final_obs, info): (&mut Instance, &mut [f64], &mut [f64], &mut Info),
+) {
     let (o, inf) = inst.env.reset(seed.map(|s| s.wrapping_add(i as u64)));
     copy_obs(obs, &o, &*inst.env);
     final_obs.copy_from_slice(obs);

@@ -78,10 +78,8 @@ impl Walker2d {
             healthy_z_range: k.range("healthy_z_range", d.healthy_z_range)?,
             healthy_angle_range: k.range("healthy_angle_range", d.healthy_angle_range)?,
             reset_noise_scale: k.f64("reset_noise_scale", d.reset_noise_scale)?,
-            exclude_current_positions_from_observation: k.bool(
-                "exclude_current_positions_from_observation",
-                d.exclude_current_positions_from_observation,
-            )?,
+            exclude_current_positions_from_observation: k
+                .bool("exclude_current_positions_from_observation", d.exclude_current_positions_from_observation)?,
         };
         k.ignore("render_mode");
         k.finish()?;
@@ -109,7 +107,9 @@ impl Walker2d {
 
     fn healthy_reward(&self) -> f64 {
         match self.version {
-            Version::V4 => f64::from(u8::from(self.is_healthy() || self.p.terminate_when_unhealthy)) * self.p.healthy_reward,
+            Version::V4 => {
+                f64::from(u8::from(self.is_healthy() || self.p.terminate_when_unhealthy)) * self.p.healthy_reward
+            }
             Version::V5 => f64::from(u8::from(self.is_healthy())) * self.p.healthy_reward,
         }
     }
@@ -126,7 +126,9 @@ impl Env for Walker2d {
     crate::mujoco_env_plumbing!();
 
     fn observation_space(&self) -> BoxSpace {
-        BoxSpace::unbounded(self.base.model.nq + self.base.model.nv - usize::from(self.p.exclude_current_positions_from_observation))
+        BoxSpace::unbounded(
+            self.base.model.nq + self.base.model.nv - usize::from(self.p.exclude_current_positions_from_observation),
+        )
     }
 
     fn obs(&self) -> Vec<f64> {
@@ -139,8 +141,10 @@ impl Env for Walker2d {
         self.base.begin_reset(seed);
         let s = self.p.reset_noise_scale;
         let (nq, nv) = (self.base.model.nq, self.base.model.nv);
-        let qpos: Vec<f64> = self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
-        let qvel: Vec<f64> = self.base.uniform(-s, s, nv).iter().zip(&self.base.init_qvel).map(|(n, q)| q + n).collect();
+        let qpos: Vec<f64> =
+            self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
+        let qvel: Vec<f64> =
+            self.base.uniform(-s, s, nv).iter().zip(&self.base.init_qvel).map(|(n, q)| q + n).collect();
         self.base.set_state(&qpos, &qvel).expect("reset state is finite and sized");
         let mut info = Info::default();
         if self.version == Version::V5 {

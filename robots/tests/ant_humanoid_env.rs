@@ -1,7 +1,7 @@
 //! Ant and Humanoid env contracts: observation sizes per version and switch, keyword parameters,
 //! contact forces zero after reset and present after landing, termination ranges.
 
-use robots::{make, make_default, Env};
+use robots::{make, make_default};
 use serde_json::json;
 
 fn kw(v: serde_json::Value) -> serde_json::Map<String, serde_json::Value> {
@@ -12,7 +12,10 @@ fn kw(v: serde_json::Value) -> serde_json::Map<String, serde_json::Value> {
 fn ant_observation_sizes() {
     assert_eq!(make_default("Ant-v4").unwrap().obs_dim(), 27);
     assert_eq!(make("Ant-v4", &kw(json!({"use_contact_forces": true}))).unwrap().obs_dim(), 111);
-    assert_eq!(make("Ant-v4", &kw(json!({"exclude_current_positions_from_observation": false}))).unwrap().obs_dim(), 29);
+    assert_eq!(
+        make("Ant-v4", &kw(json!({"exclude_current_positions_from_observation": false}))).unwrap().obs_dim(),
+        29
+    );
     assert_eq!(make_default("Ant-v5").unwrap().obs_dim(), 105);
     assert_eq!(make("Ant-v5", &kw(json!({"include_cfrc_ext_in_observation": false}))).unwrap().obs_dim(), 27);
     let env = make_default("Ant-v5").unwrap();
@@ -56,7 +59,10 @@ fn ant_terminates_outside_the_healthy_z_range() {
 #[test]
 fn humanoid_observation_sizes() {
     assert_eq!(make_default("Humanoid-v4").unwrap().obs_dim(), 376);
-    assert_eq!(make("Humanoid-v4", &kw(json!({"exclude_current_positions_from_observation": false}))).unwrap().obs_dim(), 378);
+    assert_eq!(
+        make("Humanoid-v4", &kw(json!({"exclude_current_positions_from_observation": false}))).unwrap().obs_dim(),
+        378
+    );
     assert_eq!(make_default("Humanoid-v5").unwrap().obs_dim(), 348);
     let no_parts = make(
         "Humanoid-v5",

@@ -30,7 +30,10 @@ fn spaces_follow_gymnasium() {
     assert_eq!((from_file.model().nq, from_file.model().nv), (9, 9));
     assert_eq!(from_file.obs_dim(), make_default("HalfCheetah-v5").unwrap().obs_dim());
     assert!(make("HalfCheetah-v4", &kw(json!({"frame_skip": 4}))).is_err(), "v4 takes no frame_skip");
-    assert!(make("HalfCheetah-v4", &kw(json!({"default_camera_config": {}}))).is_err(), "v4 sets its own camera config");
+    assert!(
+        make("HalfCheetah-v4", &kw(json!({"default_camera_config": {}}))).is_err(),
+        "v4 sets its own camera config"
+    );
 }
 
 #[test]
@@ -59,7 +62,8 @@ fn reward_is_forward_velocity_minus_ctrl_cost() {
         assert!((info.get("x_velocity").unwrap() - 3.0).abs() < 1e-12);
         assert_eq!(info.get("x_position"), Some(0.15));
         assert!((info.get("reward_ctrl").unwrap() + 0.225).abs() < 1e-15);
-        let (fwd, other) = if id == "HalfCheetah-v4" { ("reward_run", "reward_forward") } else { ("reward_forward", "reward_run") };
+        let (fwd, other) =
+            if id == "HalfCheetah-v4" { ("reward_run", "reward_forward") } else { ("reward_forward", "reward_run") };
         assert!((info.get(fwd).unwrap() - 3.0).abs() < 1e-12, "{id}: {fwd}");
         assert!(info.get(other).is_none(), "{id}: no {other}");
         let mut w = make(id, &kw(json!({"forward_reward_weight": 2.0, "ctrl_cost_weight": 0.0}))).unwrap();
@@ -109,7 +113,10 @@ fn reset_is_seeded_with_uniform_positions_and_gaussian_velocities() {
 fn bad_actions_and_kwargs_are_errors() {
     let mut env = make_default("HalfCheetah-v5").unwrap();
     env.reset(Some(0));
-    assert!(matches!(env.step(&[0.0, 0.0, f64::INFINITY, 0.0, 0.0, 0.0]), Err(EnvError::ActionNotFinite { index: 2, .. })));
+    assert!(matches!(
+        env.step(&[0.0, 0.0, f64::INFINITY, 0.0, 0.0, 0.0]),
+        Err(EnvError::ActionNotFinite { index: 2, .. })
+    ));
     assert!(matches!(env.step(&[0.0; 3]), Err(EnvError::ActionLength { got: 3, want: 6 })));
     let e = make("HalfCheetah-v4", &kw(json!({"ctrl_cost_weigth": 1.0}))).err().unwrap().to_string();
     assert!(e.contains("ctrl_cost_weigth"), "{e}");

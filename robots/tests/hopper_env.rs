@@ -1,6 +1,6 @@
 //! The Hopper env's API contract: spaces, keyword parameters, resets, truncation, bad actions.
 
-use robots::{make, make_default, Env, EnvError};
+use robots::{make, make_default, EnvError};
 use serde_json::json;
 
 fn kw(v: serde_json::Value) -> serde_json::Map<String, serde_json::Value> {

@@ -33,7 +33,10 @@ fn spaces_follow_gymnasium() {
     // v4 takes no task parameters at all.
     for k in ["frame_skip", "reset_noise_scale", "xml_file", "default_camera_config"] {
         let v = if k == "xml_file" { json!("inverted_pendulum.xml") } else { json!(1) };
-        let e = make("InvertedPendulum-v4", &kw(json!({ k: v }))).err().unwrap_or_else(|| panic!("v4 took {k}")).to_string();
+        let e = make("InvertedPendulum-v4", &kw(json!({ k: v })))
+            .err()
+            .unwrap_or_else(|| panic!("v4 took {k}"))
+            .to_string();
         assert!(e.contains(k), "{e}");
     }
     assert!(make("InvertedPendulum-v4", &kw(json!({"render_mode": "rgb_array"}))).is_ok());
@@ -47,7 +50,9 @@ fn the_rail_is_a_world_geom_and_nothing_collides() {
     assert_eq!(names, ["world", "cart", "pole"]);
     let rail = m.geoms.iter().find(|g| g.name == "rail").expect("rail geom");
     assert_eq!(rail.body, 0);
-    assert!(matches!(rail.shape, sim::model::Shape::Capsule { radius, half_length } if radius == 0.02 && half_length == 1.0));
+    assert!(
+        matches!(rail.shape, sim::model::Shape::Capsule { radius, half_length } if radius == 0.02 && half_length == 1.0)
+    );
     assert_eq!(m.geoms.len(), 3);
     assert!(m.geoms.iter().all(|g| g.contype == 0), "every geom has contype 0");
     assert!(m.pairs.is_empty(), "no geom pair can collide");

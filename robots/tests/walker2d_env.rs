@@ -31,7 +31,8 @@ fn spaces_follow_gymnasium() {
     assert!((fs.dt() - 0.01).abs() < 1e-15);
     assert!(make("Walker2d-v4", &kw(json!({"frame_skip": 5}))).is_err(), "v4 takes no frame_skip");
     assert!(make("Walker2d-v4", &kw(json!({"xml_file": "walker2d.xml"}))).is_err(), "v4 takes no xml_file");
-    assert!(make("Walker2d-v5", &kw(json!({"default_camera_config": {"distance": 3.0}, "render_mode": "rgb_array"}))).is_ok());
+    assert!(make("Walker2d-v5", &kw(json!({"default_camera_config": {"distance": 3.0}, "render_mode": "rgb_array"})))
+        .is_ok());
 }
 
 #[test]

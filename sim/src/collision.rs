@@ -145,8 +145,15 @@ pub fn detect(m: &Model, d: &mut Data) {
         let mut push = |dist: f64, pos: Vector3<f64>, normal: Vector3<f64>, tangent: Vector3<f64>| {
             if dist < margin {
                 d.contacts.push(Contact {
-                    pair: pi, g1, g2, dist, pos, frame: make_frame(&normal, &tangent), includemargin: margin - p.gap,
-                    efc_adr: 0, dim: p.condim,
+                    pair: pi,
+                    g1,
+                    g2,
+                    dist,
+                    pos,
+                    frame: make_frame(&normal, &tangent),
+                    includemargin: margin - p.gap,
+                    efc_adr: 0,
+                    dim: p.condim,
                 });
             }
         };
@@ -213,7 +220,13 @@ pub fn detect(m: &Model, d: &mut Data) {
     }
 }
 
-fn plane_sphere(pp: &Vector3<f64>, n: &Vector3<f64>, c: &Vector3<f64>, r: f64, margin: f64) -> Option<(f64, Vector3<f64>)> {
+fn plane_sphere(
+    pp: &Vector3<f64>,
+    n: &Vector3<f64>,
+    c: &Vector3<f64>,
+    r: f64,
+    margin: f64,
+) -> Option<(f64, Vector3<f64>)> {
     let h = (c - pp).dot(n);
     if h > margin + r {
         return None;
@@ -222,7 +235,13 @@ fn plane_sphere(pp: &Vector3<f64>, n: &Vector3<f64>, c: &Vector3<f64>, r: f64, m
     Some((dist, c - n * (dist / 2.0 + r)))
 }
 
-fn sphere_sphere(c1: &Vector3<f64>, r1: f64, c2: &Vector3<f64>, r2: f64, margin: f64) -> Option<(f64, Vector3<f64>, Vector3<f64>)> {
+fn sphere_sphere(
+    c1: &Vector3<f64>,
+    r1: f64,
+    c2: &Vector3<f64>,
+    r2: f64,
+    margin: f64,
+) -> Option<(f64, Vector3<f64>, Vector3<f64>)> {
     let dv = c2 - c1;
     let len = dv.norm();
     let dist = len - r1 - r2;
@@ -234,7 +253,14 @@ fn sphere_sphere(c1: &Vector3<f64>, r1: f64, c2: &Vector3<f64>, r2: f64, margin:
 }
 
 /// Closest points of two segments (centre, unit axis, half length).
-fn segment_closest(pa: &Vector3<f64>, aa: &Vector3<f64>, ha: f64, pb: &Vector3<f64>, ab: &Vector3<f64>, hb: f64) -> (Vector3<f64>, Vector3<f64>) {
+fn segment_closest(
+    pa: &Vector3<f64>,
+    aa: &Vector3<f64>,
+    ha: f64,
+    pb: &Vector3<f64>,
+    ab: &Vector3<f64>,
+    hb: f64,
+) -> (Vector3<f64>, Vector3<f64>) {
     let r = pa - pb;
     let b = aa.dot(ab);
     let (c, f) = (aa.dot(&r), ab.dot(&r));

@@ -106,7 +106,8 @@ pub fn make_rows(m: &Model, d: &mut Data) {
         add_point_jacobian(m, d, m.geoms[con.g2].link, &con.pos, 1.0, jlin);
         add_point_jacobian(m, d, m.geoms[con.g1].link, &con.pos, -1.0, jlin);
         let fr = con.frame;
-        let rowdir = |r: usize, k: usize| fr[(r, 0)] * jlin[k] + fr[(r, 1)] * jlin[nv + k] + fr[(r, 2)] * jlin[2 * nv + k];
+        let rowdir =
+            |r: usize, k: usize| fr[(r, 0)] * jlin[k] + fr[(r, 1)] * jlin[nv + k] + fr[(r, 2)] * jlin[2 * nv + k];
         let imp = impedance(&pair.solimp, con.dist, con.includemargin);
         let (kk, bb) = ref_coefficients(m, &pair.solref, &pair.solimp);
         let tran = m.bodies[b1].invweight0[0] + m.bodies[b2].invweight0[0];

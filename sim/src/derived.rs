@@ -22,7 +22,12 @@ pub struct Derived {
 impl Derived {
     pub fn new(m: &Model) -> Self {
         let n = m.bodies.len();
-        Derived { subtree_com: vec![Vector3::zeros(); n], cinert: vec![[0.0; 10]; n], cvel: vec![[0.0; 6]; n], cfrc_ext: vec![[0.0; 6]; n] }
+        Derived {
+            subtree_com: vec![Vector3::zeros(); n],
+            cinert: vec![[0.0; 10]; n],
+            cvel: vec![[0.0; 6]; n],
+            cfrc_ext: vec![[0.0; 6]; n],
+        }
     }
 }
 
@@ -55,8 +60,20 @@ pub fn com_inertia_velocity(m: &Model, d: &Data, out: &mut Derived) {
         let r = d.xmat[l];
         let dvec = d.xipos[l] - c;
         let mass = body.mass;
-        let i = r * m.links[l].inertia * r.transpose() + mass * (nalgebra::Matrix3::identity() * dvec.dot(&dvec) - dvec * dvec.transpose());
-        out.cinert[b] = [i[(0, 0)], i[(1, 1)], i[(2, 2)], i[(0, 1)], i[(0, 2)], i[(1, 2)], mass * dvec.x, mass * dvec.y, mass * dvec.z, mass];
+        let i = r * m.links[l].inertia * r.transpose()
+            + mass * (nalgebra::Matrix3::identity() * dvec.dot(&dvec) - dvec * dvec.transpose());
+        out.cinert[b] = [
+            i[(0, 0)],
+            i[(1, 1)],
+            i[(2, 2)],
+            i[(0, 1)],
+            i[(0, 2)],
+            i[(1, 2)],
+            mass * dvec.x,
+            mass * dvec.y,
+            mass * dvec.z,
+            mass,
+        ];
         let tw = d.lvel[l];
         let v = tw.point_velocity(&c);
         out.cvel[b] = [tw.w.x, tw.w.y, tw.w.z, v.x, v.y, v.z];

@@ -18,7 +18,12 @@ pub fn integrate_pos(m: &Model, qpos0: &[f64], v: &[f64], h: f64, out: &mut [f64
                 for k in 0..3 {
                     out[a + k] = qpos0[a + k] + h * v[b + k];
                 }
-                let q = UnitQuaternion::from_quaternion(Quaternion::new(qpos0[a + 3], qpos0[a + 4], qpos0[a + 5], qpos0[a + 6]));
+                let q = UnitQuaternion::from_quaternion(Quaternion::new(
+                    qpos0[a + 3],
+                    qpos0[a + 4],
+                    qpos0[a + 5],
+                    qpos0[a + 6],
+                ));
                 let w = Vector3::new(v[b + 3], v[b + 4], v[b + 5]);
                 let r = q * UnitQuaternion::from_scaled_axis(w * h);
                 out[a + 3] = r.w;
@@ -49,7 +54,8 @@ fn euler(m: &Model, d: &mut Data) {
         s.h.copy_from_slice(&d.qm);
         for k in 0..nv {
             s.h[k * nv + k] += h * m.dof_damping[k];
-            s.nv_a[k] = d.qfrc_applied[k] + d.qfrc_actuator[k] + d.qfrc_passive[k] - d.qfrc_bias[k] + d.qfrc_constraint[k];
+            s.nv_a[k] =
+                d.qfrc_applied[k] + d.qfrc_actuator[k] + d.qfrc_passive[k] - d.qfrc_bias[k] + d.qfrc_constraint[k];
         }
         if factor_tree(m, &mut s.h) {
             solve_tree(m, &s.h, &mut s.nv_a);
@@ -71,7 +77,16 @@ fn euler(m: &Model, d: &mut Data) {
 /// update is normalised (kinematics normalise stage quaternions when they use them). Measured
 /// against mj_RungeKutta: integrating each stage on the rotation manifold instead leaves 1e-6 per
 /// step on a free body, normalising the stages 1e-4 under stiff joint-limit forces.
-fn rk_positions(m: &Model, q0: &[f64], qs: &[&[f64]], vs: &[&[f64]], w: &[f64], h: f64, normalize: bool, out: &mut [f64]) {
+fn rk_positions(
+    m: &Model,
+    q0: &[f64],
+    qs: &[&[f64]],
+    vs: &[&[f64]],
+    w: &[f64],
+    h: f64,
+    normalize: bool,
+    out: &mut [f64],
+) {
     for j in &m.joints {
         let (a, b) = (j.qpos_adr, j.dof_adr);
         let nlin = match j.kind {

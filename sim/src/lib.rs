@@ -49,7 +49,13 @@ pub enum SimError {
 /// Set the physical state (MuJoCo's `set_state` followed by `mj_forward`).
 pub fn set_state(m: &Model, d: &mut Data, qpos: &[f64], qvel: &[f64]) -> Result<(), SimError> {
     if qpos.len() != m.nq || qvel.len() != m.nv {
-        return Err(SimError::State(format!("state sizes qpos {} qvel {}, model needs {} and {}", qpos.len(), qvel.len(), m.nq, m.nv)));
+        return Err(SimError::State(format!(
+            "state sizes qpos {} qvel {}, model needs {} and {}",
+            qpos.len(),
+            qvel.len(),
+            m.nq,
+            m.nv
+        )));
     }
     if let Some(i) = qpos.iter().chain(qvel).position(|x| !x.is_finite()) {
         return Err(SimError::State(format!("state element {i} is not finite")));

@@ -130,10 +130,17 @@ pub struct Actuator {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
     Plane,
-    Sphere { radius: f64 },
+    Sphere {
+        radius: f64,
+    },
     /// Along the geom's z axis; `half_length` of the cylindrical part.
-    Capsule { radius: f64, half_length: f64 },
-    Box { half: [f64; 3] },
+    Capsule {
+        radius: f64,
+        half_length: f64,
+    },
+    Box {
+        half: [f64; 3],
+    },
 }
 
 /// A collision geom fixed to a link.
@@ -209,20 +216,19 @@ impl Model {
     /// Load `<dir>/<robot>.urdf` with its sidecar `<dir>/<robot>.toml`.
     pub fn from_urdf_file(urdf_path: impl AsRef<Path>) -> Result<Self, SimError> {
         let urdf_path = urdf_path.as_ref();
-        let urdf_text = std::fs::read_to_string(urdf_path)
-            .map_err(|e| SimError::Io(format!("{}: {e}", urdf_path.display())))?;
+        let urdf_text =
+            std::fs::read_to_string(urdf_path).map_err(|e| SimError::Io(format!("{}: {e}", urdf_path.display())))?;
         let side_path = urdf_path.with_extension("toml");
-        let side_text = std::fs::read_to_string(&side_path)
-            .map_err(|e| SimError::Io(format!("{}: {e}", side_path.display())))?;
+        let side_text =
+            std::fs::read_to_string(&side_path).map_err(|e| SimError::Io(format!("{}: {e}", side_path.display())))?;
         Self::from_urdf_str(&urdf_text, &side_text, &urdf_path.display().to_string())
     }
 
     /// Build from URDF text and sidecar text; `origin` names the source in error messages.
     pub fn from_urdf_str(urdf_text: &str, sidecar_text: &str, origin: &str) -> Result<Self, SimError> {
-        let robot = urdf_rs::read_from_string(urdf_text)
-            .map_err(|e| SimError::Urdf(format!("{origin}: {e}")))?;
-        let side: Sidecar = toml::from_str(sidecar_text)
-            .map_err(|e| SimError::Sidecar(format!("{origin} sidecar: {e}")))?;
+        let robot = urdf_rs::read_from_string(urdf_text).map_err(|e| SimError::Urdf(format!("{origin}: {e}")))?;
+        let side: Sidecar =
+            toml::from_str(sidecar_text).map_err(|e| SimError::Sidecar(format!("{origin} sidecar: {e}")))?;
         build(robot, side, origin)
     }
 
@@ -248,7 +254,11 @@ fn build(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Result<Model, Si
         integrator: match side.option.integrator.as_str() {
             "rk4" => Integrator::Rk4,
             "euler" => Integrator::Euler,
-            other => return Err(SimError::Sidecar(format!("{origin}: option.integrator '{other}' not supported (rk4, euler)"))),
+            other => {
+                return Err(SimError::Sidecar(format!(
+                    "{origin}: option.integrator '{other}' not supported (rk4, euler)"
+                )))
+            }
         },
         gravity: Vector3::from(side.option.gravity),
         density: side.option.density,
@@ -266,11 +276,12 @@ fn build(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Result<Model, Si
     }
 
     // Link tree: world first, then links in the order their joints appear (parents before children).
-    let link_index: HashMap<&str, usize> =
-        robot.links.iter().enumerate().map(|(i, l)| (l.name.as_str(), i)).collect();
+    let link_index: HashMap<&str, usize> = robot.links.iter().enumerate().map(|(i, l)| (l.name.as_str(), i)).collect();
     let mut parent_joint: Vec<Option<usize>> = vec![None; robot.links.len()];
     for (ji, j) in robot.joints.iter().enumerate() {
-        let c = *link_index.get(j.child.link.as_str()).ok_or_else(|| err(format!("joint '{}': unknown child link '{}'", j.name, j.child.link)))?;
+        let c = *link_index
+            .get(j.child.link.as_str())
+            .ok_or_else(|| err(format!("joint '{}': unknown child link '{}'", j.name, j.child.link)))?;
         if !link_index.contains_key(j.parent.link.as_str()) {
             return Err(err(format!("joint '{}': unknown parent link '{}'", j.name, j.parent.link)));
         }
@@ -305,13 +316,17 @@ fn build(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Result<Model, Si
     }
     let new_index: HashMap<usize, usize> = order.iter().enumerate().map(|(n, &o)| (o, n)).collect();
 
-    let joint_spec: HashMap<&str, usize> =
-        side.joint.iter().enumerate().map(|(i, j)| (j.name.as_str(), i)).collect();
+    let joint_spec: HashMap<&str, usize> = side.joint.iter().enumerate().map(|(i, j)| (j.name.as_str(), i)).collect();
     let mut links = Vec::new();
     let mut joints: Vec<Joint> = Vec::new();
     let mut bodies = vec![Body {
-        name: "world".into(), link: 0, parent: 0, root: 0, mass: 0.0,
-        principal_inertia: Vector3::zeros(), invweight0: [0.0; 2],
+        name: "world".into(),
+        link: 0,
+        parent: 0,
+        root: 0,
+        mass: 0.0,
+        principal_inertia: Vector3::zeros(),
+        invweight0: [0.0; 2],
     }];
     let mut geoms = Vec::new();
     let mut nq = 0;
@@ -341,34 +356,65 @@ fn build(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Result<Model, Si
                     None => NONE,
                     Some(kind) => {
                         let si = *joint_spec.get(uj.name.as_str()).ok_or_else(|| {
-                            SimError::Sidecar(format!("{origin}: joint '{}' missing from the sidecar's [[joint]] list", uj.name))
+                            SimError::Sidecar(format!(
+                                "{origin}: joint '{}' missing from the sidecar's [[joint]] list",
+                                uj.name
+                            ))
                         })?;
                         let s = &side.joint[si];
                         if si != joints.len() {
                             return Err(SimError::Sidecar(format!(
-                                "{origin}: sidecar joint '{}' is at position {si} but the URDF tree puts it at {}", s.name, joints.len())));
+                                "{origin}: sidecar joint '{}' is at position {si} but the URDF tree puts it at {}",
+                                s.name,
+                                joints.len()
+                            )));
                         }
                         if s.kind != kind.name() {
-                            return Err(SimError::Sidecar(format!("{origin}: joint '{}' is {} in the URDF, {} in the sidecar", s.name, kind.name(), s.kind)));
+                            return Err(SimError::Sidecar(format!(
+                                "{origin}: joint '{}' is {} in the URDF, {} in the sidecar",
+                                s.name,
+                                kind.name(),
+                                s.kind
+                            )));
                         }
                         if kind == JointKind::Free && parent != 0 {
                             return Err(err(format!("free joint '{}' must have the world as parent", uj.name)));
                         }
                         let axis = Vector3::from(*uj.axis.xyz);
-                        let axis = if kind == JointKind::Free { Vector3::z() } else {
+                        let axis = if kind == JointKind::Free {
+                            Vector3::z()
+                        } else {
                             axis.try_normalize(1e-12).ok_or_else(|| err(format!("joint '{}': zero axis", uj.name)))?
                         };
                         let (nqj, nvj) = if kind == JointKind::Free { (7, 6) } else { (1, 1) };
                         if kind == JointKind::Free {
                             let q = pose.rotation.quaternion();
-                            qpos0.extend_from_slice(&[pose.translation.x, pose.translation.y, pose.translation.z, q.w, q.i, q.j, q.k]);
+                            qpos0.extend_from_slice(&[
+                                pose.translation.x,
+                                pose.translation.y,
+                                pose.translation.z,
+                                q.w,
+                                q.i,
+                                q.j,
+                                q.k,
+                            ]);
                         } else {
                             qpos0.push(s.r#ref);
                         }
                         joints.push(Joint {
-                            name: s.name.clone(), kind, axis, link: n, qpos_adr: nq, dof_adr: nv,
-                            qpos_ref: s.r#ref, limited: s.limited, range: s.range, stiffness: s.stiffness,
-                            springref: s.springref, margin: s.margin, solref_limit: s.solref_limit,
+                            name: s.name.clone(),
+                            kind,
+                            axis,
+                            link: n,
+                            qpos_adr: nq,
+                            dof_adr: nv,
+                            qpos_ref: s.r#ref,
+                            limited: s.limited,
+                            range: s.range,
+                            stiffness: s.stiffness,
+                            springref: s.springref,
+                            margin: s.margin,
+                            solref_limit: s.solref_limit,
                             solimp_limit: s.solimp_limit,
                         });
                         for _ in 0..nvj {
@@ -405,16 +451,27 @@ fn build(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Result<Model, Si
                 ilocal.symmetric_eigenvalues().as_slice().to_vec()
             };
             bodies.push(Body {
-                name: ul.name.clone(), link: n, parent: NONE, root: NONE, mass,
-                principal_inertia: Vector3::new(eig[0], eig[1], eig[2]), invweight0: [0.0; 2],
+                name: ul.name.clone(),
+                link: n,
+                parent: NONE,
+                root: NONE,
+                mass,
+                principal_inertia: Vector3::new(eig[0], eig[1], eig[2]),
+                invweight0: [0.0; 2],
             });
             bodies.len() - 1
         };
         for c in &ul.collision {
-            let name = c.name.clone().ok_or_else(|| err(format!("link '{}': every <collision> needs a name (the MuJoCo geom name)", ul.name)))?;
-            let spec = geom_specs.get(name.as_str()).ok_or_else(|| SimError::Sidecar(format!("{origin}: geom '{name}' missing from the sidecar's [[geom]] list")))?;
+            let name = c.name.clone().ok_or_else(|| {
+                err(format!("link '{}': every <collision> needs a name (the MuJoCo geom name)", ul.name))
+            })?;
+            let spec = geom_specs.get(name.as_str()).ok_or_else(|| {
+                SimError::Sidecar(format!("{origin}: geom '{name}' missing from the sidecar's [[geom]] list"))
+            })?;
             let shape = match &c.geometry {
-                urdf_rs::Geometry::Capsule { radius, length } => Shape::Capsule { radius: *radius, half_length: length / 2.0 },
+                urdf_rs::Geometry::Capsule { radius, length } => {
+                    Shape::Capsule { radius: *radius, half_length: length / 2.0 }
+                }
                 urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
                 urdf_rs::Geometry::Box { size } => Shape::Box { half: [size[0] / 2.0, size[1] / 2.0, size[2] / 2.0] },
                 g => return Err(err(format!("geom '{name}': geometry {g:?} not supported"))),
@@ -422,12 +479,23 @@ fn build(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Result<Model, Si
             geoms.push(geom_from_spec(spec, n, body, shape, iso(*c.origin.xyz, *c.origin.rpy)));
         }
         links.push(Link {
-            name: ul.name.clone(), parent, origin: origin_pose, joint, mass, com: Vector3::from(*i.origin.xyz),
-            inertia, body, last_dof: NONE,
+            name: ul.name.clone(),
+            parent,
+            origin: origin_pose,
+            joint,
+            mass,
+            com: Vector3::from(*i.origin.xyz),
+            inertia,
+            body,
+            last_dof: NONE,
         });
     }
     if joints.len() != side.joint.len() {
-        return Err(SimError::Sidecar(format!("{origin}: the sidecar lists {} joints, the URDF has {}", side.joint.len(), joints.len())));
+        return Err(SimError::Sidecar(format!(
+            "{origin}: the sidecar lists {} joints, the URDF has {}",
+            side.joint.len(),
+            joints.len()
+        )));
     }
     for g in &side.ground {
         let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(g.quat[0], g.quat[1], g.quat[2], g.quat[3]));
@@ -473,16 +541,40 @@ fn build(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Result<Model, Si
     let joint_by_name: HashMap<&str, usize> = joints.iter().enumerate().map(|(i, j)| (j.name.as_str(), i)).collect();
     let mut actuators = Vec::new();
     for a in &side.actuator {
-        let j = *joint_by_name.get(a.joint.as_str()).ok_or_else(|| SimError::Sidecar(format!("{origin}: actuator '{}' names unknown joint '{}'", a.name, a.joint)))?;
+        let j = *joint_by_name.get(a.joint.as_str()).ok_or_else(|| {
+            SimError::Sidecar(format!("{origin}: actuator '{}' names unknown joint '{}'", a.name, a.joint))
+        })?;
         if joints[j].kind == JointKind::Free {
             return Err(SimError::Sidecar(format!("{origin}: actuator '{}' on a free joint", a.name)));
         }
-        actuators.push(Actuator { name: a.name.clone(), joint: j, dof: joints[j].dof_adr, gear: a.gear, ctrllimited: a.ctrllimited, ctrlrange: a.ctrlrange });
+        actuators.push(Actuator {
+            name: a.name.clone(),
+            joint: j,
+            dof: joints[j].dof_adr,
+            gear: a.gear,
+            ctrllimited: a.ctrllimited,
+            ctrlrange: a.ctrlrange,
+        });
     }
     let mut model = Model {
-        name: robot.name.clone(), opt, frame_skip: side.option.frame_skip, links, bodies, joints, actuators,
-        geoms, pairs: Vec::new(), nq, nv, dof_joint, dof_link, dof_parent, dof_armature, dof_damping,
-        dof_invweight0: vec![0.0; nv], qpos0,
+        name: robot.name.clone(),
+        opt,
+        frame_skip: side.option.frame_skip,
+        links,
+        bodies,
+        joints,
+        actuators,
+        geoms,
+        pairs: Vec::new(),
+        nq,
+        nv,
+        dof_joint,
+        dof_link,
+        dof_parent,
+        dof_armature,
+        dof_damping,
+        dof_invweight0: vec![0.0; nv],
+        qpos0,
     };
     model.pairs = crate::collision::candidate_pairs(&model);
     crate::setconst::set_invweights(&mut model);
@@ -491,8 +583,21 @@ fn build(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Result<Model, Si
 
 fn geom_from_spec(s: &GeomSpec, link: usize, body: usize, shape: Shape, local: Isometry3<f64>) -> Geom {
     Geom {
-        name: s.name.clone(), link, body, shape, local, friction: s.friction, condim: s.condim, margin: s.margin,
-        gap: s.gap, solref: s.solref, solimp: s.solimp, solmix: s.solmix, priority: s.priority,
-        contype: s.contype, conaffinity: s.conaffinity, rbound: crate::collision::bound_radius(&shape),
+        name: s.name.clone(),
+        link,
+        body,
+        shape,
+        local,
+        friction: s.friction,
+        condim: s.condim,
+        margin: s.margin,
+        gap: s.gap,
+        solref: s.solref,
+        solimp: s.solimp,
+        solmix: s.solmix,
+        priority: s.priority,
+        contype: s.contype,
+        conaffinity: s.conaffinity,
+        rbound: crate::collision::bound_radius(&shape),
     }
 }

@@ -68,7 +68,11 @@ fn to_vec(v: &Vector3<f64>) -> Vector {
 fn link_mass_properties(mass: f64, com: &Vector3<f64>, inertia: &Matrix3<f64>) -> MassProperties {
     if mass <= 0.0 {
         return MassProperties::with_principal_inertia_frame(
-            to_vec(com), FRAME_LINK_MASS, Vector::splat(FRAME_LINK_INERTIA), Rotation::IDENTITY);
+            to_vec(com),
+            FRAME_LINK_MASS,
+            Vector::splat(FRAME_LINK_INERTIA),
+            Rotation::IDENTITY,
+        );
     }
     let off_diag = inertia[(0, 1)].abs() + inertia[(0, 2)].abs() + inertia[(1, 2)].abs();
     let (moments, frame) = if off_diag == 0.0 {
@@ -161,7 +165,13 @@ impl RapierRobot {
         // The multibody: the one holding any non-world link.
         let multibody = (1..nl).find_map(|n| multibodies.rigid_body_link(link_body[n]).map(|l| l.multibody));
         let mut robot = RapierRobot {
-            bodies, colliders, multibodies, impulse_joints, link_body, link_joint, multibody,
+            bodies,
+            colliders,
+            multibodies,
+            impulse_joints,
+            link_body,
+            link_joint,
+            multibody,
             dof: vec![NONE; model.nv],
         };
         // Settle the root type (rapier creates roots as free and fixes them in forward kinematics)
@@ -188,7 +198,10 @@ impl RapierRobot {
             mb.damping_mut().fill(0.0);
             mb.armature_mut().fill(0.0);
             for (k, &r) in robot.dof.iter().enumerate() {
-                if r == NONE || robot.multibodies.rigid_body_link(robot.link_body[model.dof_link[k]]).map(|l| l.multibody) != Some(mi) {
+                if r == NONE
+                    || robot.multibodies.rigid_body_link(robot.link_body[model.dof_link[k]]).map(|l| l.multibody)
+                        != Some(mi)
+                {
                     continue;
                 }
                 let mb = robot.multibodies.get_multibody_mut(mi).expect("multibody");
@@ -227,7 +240,12 @@ impl RapierRobot {
                 JointKind::Free => {
                     // The free root's coordinates are its rigid body's pose, read by the forward
                     // kinematics below (`read_root_pose_from_rigid_body`).
-                    let q = UnitQuaternion::from_quaternion(Quaternion::new(qpos[a + 3], qpos[a + 4], qpos[a + 5], qpos[a + 6]));
+                    let q = UnitQuaternion::from_quaternion(Quaternion::new(
+                        qpos[a + 3],
+                        qpos[a + 4],
+                        qpos[a + 5],
+                        qpos[a + 6],
+                    ));
                     let pose = Isometry3::from_parts(Translation3::new(qpos[a], qpos[a + 1], qpos[a + 2]), q);
                     self.bodies[self.link_body[j.link]].set_position(to_pose(&pose), false);
                 }

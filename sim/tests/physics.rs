@@ -33,7 +33,10 @@ fn free_body() -> Model {
 /// A pendulum: hinge about y at the origin, point-like bob at distance `l` along `bob_dir`.
 fn pendulum(l: f64, bob_dir: [f64; 3], limit: Option<(f64, f64)>, damping: f64) -> Model {
     let (lim_urdf, lim_side) = match limit {
-        Some((lo, hi)) => (format!("<limit lower=\"{lo}\" upper=\"{hi}\" effort=\"0\" velocity=\"0\"/>"), format!("limited = true\nrange = [{lo}, {hi}]\n")),
+        Some((lo, hi)) => (
+            format!("<limit lower=\"{lo}\" upper=\"{hi}\" effort=\"0\" velocity=\"0\"/>"),
+            format!("limited = true\nrange = [{lo}, {hi}]\n"),
+        ),
         None => (String::new(), String::new()),
     };
     let kind = if limit.is_some() { "revolute" } else { "continuous" };
@@ -59,7 +62,11 @@ fn free_fall_matches_the_analytic_trajectory() {
     assert!((d.qpos[0] - 0.5).abs() < 1e-9 && (d.qpos[1] + 0.25).abs() < 1e-9);
     assert!((d.qvel[5] - 3.0).abs() < 1e-9, "spin changed: {}", d.qvel[5]);
     // Rotated by 3 rad about z: quaternion (cos 1.5, 0, 0, sin 1.5).
-    assert!((d.qpos[3] - 1.5f64.cos()).abs() < 1e-9 && (d.qpos[6] - 1.5f64.sin()).abs() < 1e-9, "quat {:?}", &d.qpos[3..]);
+    assert!(
+        (d.qpos[3] - 1.5f64.cos()).abs() < 1e-9 && (d.qpos[6] - 1.5f64.sin()).abs() < 1e-9,
+        "quat {:?}",
+        &d.qpos[3..]
+    );
 }
 
 #[test]

@@ -169,7 +169,8 @@ impl Otr {
                     self.acts[k] = self.policy.squash(i, u);
                 }
                 let (mu, ls) = (&self.pw.mu[bi * a..(bi + 1) * a], &self.pw.log_sigma[bi * a..(bi + 1) * a]);
-                self.logp[bi * n + ni] = self.policy.log_prob(mu, ls, &self.eps[(bi * n + ni) * a..(bi * n + ni + 1) * a]);
+                self.logp[bi * n + ni] =
+                    self.policy.log_prob(mu, ls, &self.eps[(bi * n + ni) * a..(bi * n + ni + 1) * a]);
             }
         }
         // Q(s_b, a_n) over the B*N rows: min of the twin critics.

@@ -31,7 +31,15 @@ pub struct SacConfig {
 
 impl Default for SacConfig {
     fn default() -> Self {
-        SacConfig { gamma: 0.99, lr: 3e-4, batch_size: 256, polyak: 0.995, hidden: vec![256, 256], alpha_init: 1.0, target_entropy: None }
+        SacConfig {
+            gamma: 0.99,
+            lr: 3e-4,
+            batch_size: 256,
+            polyak: 0.995,
+            hidden: vec![256, 256],
+            alpha_init: 1.0,
+            target_entropy: None,
+        }
     }
 }
 
@@ -94,7 +102,11 @@ impl Sac {
                 let u = self.pw.mu[k] + self.pw.log_sigma[k].exp() * self.eps[k];
                 self.act[k] = self.policy.squash(i, u);
             }
-            self.logp[r] = self.policy.log_prob(&self.pw.mu[r * a..(r + 1) * a], &self.pw.log_sigma[r * a..(r + 1) * a], &self.eps[r * a..(r + 1) * a]);
+            self.logp[r] = self.policy.log_prob(
+                &self.pw.mu[r * a..(r + 1) * a],
+                &self.pw.log_sigma[r * a..(r + 1) * a],
+                &self.eps[r * a..(r + 1) * a],
+            );
         }
     }
 
@@ -164,4 +176,3 @@ impl Sac {
         UpdateStats { q_loss, pi_loss, scale: alpha, mean_log_std, mean_q }
     }
 }
-

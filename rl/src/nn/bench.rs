@@ -57,9 +57,30 @@ fn products(gemm: GemmConfig, reps: usize) -> Value {
         for (op, best) in best.iter_mut().enumerate() {
             let t0 = Instant::now();
             match op {
-                0 => sgemm(gemm, 1.0, MatRef::new(&x, rows, width), MatRef::new(&w, width, width).t(), 0.0, MatMut::new(&mut y, rows, width)),
-                1 => sgemm(gemm, 1.0, MatRef::new(&dy, rows, width), MatRef::new(&w, width, width), 0.0, MatMut::new(&mut dx, rows, width)),
-                _ => sgemm(gemm, 1.0, MatRef::new(&dy, rows, width).t(), MatRef::new(&x, rows, width), 0.0, MatMut::new(&mut dw, width, width)),
+                0 => sgemm(
+                    gemm,
+                    1.0,
+                    MatRef::new(&x, rows, width),
+                    MatRef::new(&w, width, width).t(),
+                    0.0,
+                    MatMut::new(&mut y, rows, width),
+                ),
+                1 => sgemm(
+                    gemm,
+                    1.0,
+                    MatRef::new(&dy, rows, width),
+                    MatRef::new(&w, width, width),
+                    0.0,
+                    MatMut::new(&mut dx, rows, width),
+                ),
+                _ => sgemm(
+                    gemm,
+                    1.0,
+                    MatRef::new(&dy, rows, width).t(),
+                    MatRef::new(&x, rows, width),
+                    0.0,
+                    MatMut::new(&mut dw, width, width),
+                ),
             }
             *best = best.min(t0.elapsed().as_secs_f64());
         }

@@ -60,7 +60,11 @@ impl<'a> MatRef<'a> {
     /// A matrix with explicit strides (e.g. a block of columns of a wider row-major matrix).
     /// Panics if an element would fall outside `data`.
     pub fn strided(data: &'a [f32], rows: usize, cols: usize, row_stride: usize, col_stride: usize) -> Self {
-        assert!(fits(data.len(), rows, cols, row_stride, col_stride), "MatRef {rows}x{cols} (strides {row_stride}, {col_stride}) outside a slice of {}", data.len());
+        assert!(
+            fits(data.len(), rows, cols, row_stride, col_stride),
+            "MatRef {rows}x{cols} (strides {row_stride}, {col_stride}) outside a slice of {}",
+            data.len()
+        );
         Self { data, rows, cols, row_stride, col_stride }
     }
 
@@ -121,7 +125,11 @@ impl<'a> MatMut<'a> {
     /// A `[rows, cols]` matrix whose rows start `row_stride` elements apart (`row_stride >= cols`).
     pub fn strided(data: &'a mut [f32], rows: usize, cols: usize, row_stride: usize) -> Self {
         assert!(row_stride >= cols || rows <= 1, "MatMut rows would overlap: row_stride {row_stride} < cols {cols}");
-        assert!(fits(data.len(), rows, cols, row_stride, 1), "MatMut {rows}x{cols} (row stride {row_stride}) outside a slice of {}", data.len());
+        assert!(
+            fits(data.len(), rows, cols, row_stride, 1),
+            "MatMut {rows}x{cols} (row stride {row_stride}) outside a slice of {}",
+            data.len()
+        );
         Self { data, rows, cols, row_stride }
     }
 
@@ -335,7 +343,16 @@ mod tests {
         let b = [1.0f32, 0.0, 0.0, 1.0, 1.0, 1.0];
         let mut c = vec![f32::NAN; m * n];
         let pool = rayon::ThreadPoolBuilder::new().num_threads(3).build().unwrap();
-        pool.install(|| sgemm(GemmConfig { backend: Backend::Reference, threads: 3 }, 1.0, MatRef::new(&a, m, k), MatRef::new(&b, k, n), 0.0, MatMut::new(&mut c, m, n)));
+        pool.install(|| {
+            sgemm(
+                GemmConfig { backend: Backend::Reference, threads: 3 },
+                1.0,
+                MatRef::new(&a, m, k),
+                MatRef::new(&b, k, n),
+                0.0,
+                MatMut::new(&mut c, m, n),
+            )
+        });
         for i in 0..m {
             assert_eq!(c[i * n], a[i * k] + a[i * k + 2]);
             assert_eq!(c[i * n + 1], a[i * k + 1] + a[i * k + 2]);

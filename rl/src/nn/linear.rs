@@ -102,20 +102,39 @@ impl Linear {
     /// `fan_out <= SMALL_FAN_OUT`): `dx[r] = below'(x[r]) * sum_o dz[r, o] W[o]` into
     /// `dx[..rows * fan_in]`, with `dz` `[rows, fan_out]` and `x` the layer's input
     /// `[rows, fan_in]` (the output of the layer below, after its activation `below`).
-    pub fn backward_input_through(&self, threads: usize, params: &[f32], dz: &[f32], x: &[f32], below: Activation, dx: &mut [f32]) {
+    pub fn backward_input_through(
+        &self,
+        threads: usize,
+        params: &[f32],
+        dz: &[f32],
+        x: &[f32],
+        below: Activation,
+        dx: &mut [f32],
+    ) {
         let (fan_in, fan_out) = (self.fan_in, self.fan_out);
         let rows = dz.len() / fan_out;
         let w = self.weight(params);
-        zip3_row_bands(threads, &mut dx[..rows * fan_in], fan_in, x, fan_in, dz, fan_out, &|dx: &mut [f32], x: &[f32], dz: &[f32]| {
-            for ((dx_row, x_row), dz_row) in dx.chunks_exact_mut(fan_in).zip(x.chunks_exact(fan_in)).zip(dz.chunks_exact(fan_out)) {
-                let g0 = dz_row[0];
-                dx_row.iter_mut().zip(&w[..fan_in]).for_each(|(d, &w)| *d = g0 * w);
-                for (o, &g) in dz_row.iter().enumerate().skip(1) {
-                    dx_row.iter_mut().zip(&w[o * fan_in..(o + 1) * fan_in]).for_each(|(d, &w)| *d += g * w);
+        zip3_row_bands(
+            threads,
+            &mut dx[..rows * fan_in],
+            fan_in,
+            x,
+            fan_in,
+            dz,
+            fan_out,
+            &|dx: &mut [f32], x: &[f32], dz: &[f32]| {
+                for ((dx_row, x_row), dz_row) in
+                    dx.chunks_exact_mut(fan_in).zip(x.chunks_exact(fan_in)).zip(dz.chunks_exact(fan_out))
+                {
+                    let g0 = dz_row[0];
+                    dx_row.iter_mut().zip(&w[..fan_in]).for_each(|(d, &w)| *d = g0 * w);
+                    for (o, &g) in dz_row.iter().enumerate().skip(1) {
+                        dx_row.iter_mut().zip(&w[o * fan_in..(o + 1) * fan_in]).for_each(|(d, &w)| *d += g * w);
+                    }
+                    below.backprop(x_row, dx_row);
                 }
-                below.backprop(x_row, dx_row);
-            }
-        });
+            },
+        );
     }
 }
 

@@ -142,7 +142,13 @@ impl Mlp {
         assert!(rows <= ws.max_rows, "{rows} rows exceed the workspace's max_rows {}", ws.max_rows);
         ws.input[..x.len()].copy_from_slice(x);
         let layer = &self.layers[0];
-        layer.forward(ws.gemm, &self.params, MatRef::new(&ws.input[..x.len()], rows, in_dim), &mut ws.acts[0], self.activation(0));
+        layer.forward(
+            ws.gemm,
+            &self.params,
+            MatRef::new(&ws.input[..x.len()], rows, in_dim),
+            &mut ws.acts[0],
+            self.activation(0),
+        );
         self.forward_rest(ws, rows);
         ws.pass = Some(Pass::Plain { rows });
         ws.output()
@@ -153,7 +159,13 @@ impl Mlp {
     /// layer's state part is computed once per state (see [`super::split`]). Returns the output
     /// `[B * n_per_state, out_dim]`; equal (up to f32 rounding) to [`Mlp::forward`] on the
     /// concatenated rows. The workspace needs `max_states >= B` ([`MlpWorkspace::new_split`]).
-    pub fn forward_split<'w>(&self, ws: &'w mut MlpWorkspace, states: &[f32], actions: &[f32], n_per_state: usize) -> &'w [f32] {
+    pub fn forward_split<'w>(
+        &self,
+        ws: &'w mut MlpWorkspace,
+        states: &[f32],
+        actions: &[f32],
+        n_per_state: usize,
+    ) -> &'w [f32] {
         ws.check(self);
         assert!(n_per_state > 0, "n_per_state must be positive");
         let in_dim = self.in_dim();
@@ -170,7 +182,15 @@ impl Mlp {
             actions: MatRef::new(&ws.input[..actions.len()], rows, action_dim),
             n_per_state,
         };
-        forward_split(ws.gemm, &self.layers[0], &self.params, input, &mut ws.state_part, &mut ws.acts[0], self.activation(0));
+        forward_split(
+            ws.gemm,
+            &self.layers[0],
+            &self.params,
+            input,
+            &mut ws.state_part,
+            &mut ws.acts[0],
+            self.activation(0),
+        );
         self.forward_rest(ws, rows);
         ws.pass = Some(Pass::Split { n_states, state_dim, n_per_state });
         ws.output()
@@ -209,7 +229,13 @@ impl Mlp {
         self.backprop(ws, d_out, None, true);
     }
 
-    fn backprop(&self, ws: &mut MlpWorkspace, d_out: &[f32], mut grads: Option<(&mut [f32], GradMode)>, want_input_grad: bool) {
+    fn backprop(
+        &self,
+        ws: &mut MlpWorkspace,
+        d_out: &[f32],
+        mut grads: Option<(&mut [f32], GradMode)>,
+        want_input_grad: bool,
+    ) {
         ws.check(self);
         let pass = ws.pass.expect("backward before any forward pass on this workspace");
         let rows = pass.rows();
@@ -218,7 +244,14 @@ impl Mlp {
         assert_eq!(d_out.len(), out_len, "d_out has {} entries, the last forward produced {out_len}", d_out.len());
         ws.delta[..out_len].copy_from_slice(d_out);
         let output = self.output;
-        zip_row_bands(ws.gemm.threads, &mut ws.delta[..out_len], self.out_dim(), &ws.acts[last], self.out_dim(), &|d: &mut [f32], y: &[f32]| output.backprop(y, d));
+        zip_row_bands(
+            ws.gemm.threads,
+            &mut ws.delta[..out_len],
+            self.out_dim(),
+            &ws.acts[last],
+            self.out_dim(),
+            &|d: &mut [f32], y: &[f32]| output.backprop(y, d),
+        );
         for l in (1..=last).rev() {
             let layer = &self.layers[l];
             let x = MatRef::new(&ws.acts[l - 1][..rows * layer.fan_in], rows, layer.fan_in);
@@ -227,10 +260,24 @@ impl Mlp {
             }
             let (hidden, threads) = (self.hidden, ws.gemm.threads);
             if layer.fan_out <= SMALL_FAN_OUT {
-                layer.backward_input_through(threads, &self.params, &ws.delta[..rows * layer.fan_out], &ws.acts[l - 1], hidden, &mut ws.delta_prev);
+                layer.backward_input_through(
+                    threads,
+                    &self.params,
+                    &ws.delta[..rows * layer.fan_out],
+                    &ws.acts[l - 1],
+                    hidden,
+                    &mut ws.delta_prev,
+                );
             } else {
                 layer.backward_input(ws.gemm, &self.params, rows, &ws.delta, &mut ws.delta_prev);
-                zip_row_bands(threads, &mut ws.delta_prev[..rows * layer.fan_in], layer.fan_in, &ws.acts[l - 1], layer.fan_in, &|d: &mut [f32], y: &[f32]| hidden.backprop(y, d));
+                zip_row_bands(
+                    threads,
+                    &mut ws.delta_prev[..rows * layer.fan_in],
+                    layer.fan_in,
+                    &ws.acts[l - 1],
+                    layer.fan_in,
+                    &|d: &mut [f32], y: &[f32]| hidden.backprop(y, d),
+                );
             }
             std::mem::swap(&mut ws.delta, &mut ws.delta_prev);
         }
@@ -274,9 +321,17 @@ impl Mlp {
 /// `(B, ds)` from the lengths of `states` (`B * ds`) and `actions` (`B * N * da`) with
 /// `ds + da = in_dim`: `len_s + len_a / N = B * in_dim`.
 fn split_dims(len_states: usize, len_actions: usize, n_per_state: usize, in_dim: usize) -> (usize, usize) {
-    assert_eq!(len_actions % n_per_state, 0, "actions length {len_actions} is not a multiple of n_per_state {n_per_state}");
+    assert_eq!(
+        len_actions % n_per_state,
+        0,
+        "actions length {len_actions} is not a multiple of n_per_state {n_per_state}"
+    );
     let per_state_total = len_states + len_actions / n_per_state;
-    assert_eq!(per_state_total % in_dim, 0, "states ({len_states}) and actions ({len_actions}) do not make rows of in_dim {in_dim}");
+    assert_eq!(
+        per_state_total % in_dim,
+        0,
+        "states ({len_states}) and actions ({len_actions}) do not make rows of in_dim {in_dim}"
+    );
     let n_states = per_state_total / in_dim;
     if n_states == 0 {
         return (0, 0);
@@ -416,13 +471,19 @@ impl MlpWorkspace {
     /// dL/d(actions) `[B * N, da]` of the last split backward pass that computed input gradients.
     pub fn action_grad(&self) -> &[f32] {
         match self.input_grad_of {
-            Some(Pass::Split { n_states, state_dim, n_per_state }) => &self.input_grad[..n_states * n_per_state * (self.widths[0] - state_dim)],
+            Some(Pass::Split { n_states, state_dim, n_per_state }) => {
+                &self.input_grad[..n_states * n_per_state * (self.widths[0] - state_dim)]
+            }
             _ => panic!("no action gradient of a split pass"),
         }
     }
 
     fn check(&self, mlp: &Mlp) {
-        assert!(self.widths.iter().copied().eq(widths(mlp)), "workspace built for layer widths {:?}, not this MLP's", self.widths);
+        assert!(
+            self.widths.iter().copied().eq(widths(mlp)),
+            "workspace built for layer widths {:?}, not this MLP's",
+            self.widths
+        );
     }
 }
 

@@ -10,8 +10,16 @@ const MIN_BAND_LEN: usize = 1 << 15;
 /// `a` (rows of `a_row` elements), `b` (rows of `b_row`) and `c` (rows of `c_row`); `b` and `c`
 /// hold at least as many rows as `a` (`a.len() / a_row`), only those rows are passed on.
 #[allow(clippy::too_many_arguments)]
-pub fn zip3_row_bands<F>(threads: usize, a: &mut [f32], a_row: usize, b: &[f32], b_row: usize, c: &[f32], c_row: usize, f: &F)
-where
+pub fn zip3_row_bands<F>(
+    threads: usize,
+    a: &mut [f32],
+    a_row: usize,
+    b: &[f32],
+    b_row: usize,
+    c: &[f32],
+    c_row: usize,
+    f: &F,
+) where
     F: Fn(&mut [f32], &[f32], &[f32]) + Sync,
 {
     let rows = a.len().checked_div(a_row).unwrap_or(0);

@@ -4,7 +4,13 @@
 /// SAC/TD3 papers; Stable-Baselines3's `polyak_update(params, target, tau)` computes
 /// `target * (1 - tau) + tau * source` the same way).
 pub fn polyak_update(target: &mut [f32], source: &[f32], beta: f32) {
-    assert_eq!(target.len(), source.len(), "polyak_update: {} target vs {} source parameters", target.len(), source.len());
+    assert_eq!(
+        target.len(),
+        source.len(),
+        "polyak_update: {} target vs {} source parameters",
+        target.len(),
+        source.len()
+    );
     let keep = 1.0 - beta;
     target.iter_mut().zip(source).for_each(|(t, &s)| *t = *t * beta + keep * s);
 }

@@ -45,7 +45,11 @@ impl<'a> SplitInput<'a> {
     fn check(&self, layer: &Linear) {
         assert!(self.n_per_state > 0, "n_per_state must be positive");
         assert_eq!(self.rows(), self.n_states() * self.n_per_state, "actions must have n_states * n_per_state rows");
-        assert_eq!(self.state_dim() + self.action_dim(), layer.fan_in, "state_dim + action_dim must equal the first layer's fan_in");
+        assert_eq!(
+            self.state_dim() + self.action_dim(),
+            layer.fan_in,
+            "state_dim + action_dim must equal the first layer's fan_in"
+        );
     }
 }
 
@@ -57,7 +61,15 @@ fn column_blocks<'a>(w: &'a [f32], layer: &Linear, state_dim: usize) -> (MatRef<
 
 /// `y[r] = act(W_s s_{r / N} + W_a a_r + b)` into `y[..B * N * h]`, with `state_part[..B * h]`
 /// the scratch for `W_s s + b`.
-pub fn forward_split(gemm: GemmConfig, layer: &Linear, params: &[f32], input: SplitInput, state_part: &mut [f32], y: &mut [f32], act: Activation) {
+pub fn forward_split(
+    gemm: GemmConfig,
+    layer: &Linear,
+    params: &[f32],
+    input: SplitInput,
+    state_part: &mut [f32],
+    y: &mut [f32],
+    act: Activation,
+) {
     input.check(layer);
     let (h, n_states, rows) = (layer.fan_out, input.n_states(), input.rows());
     let (w_s, w_a) = column_blocks(layer.weight(params), layer, input.state_dim());
@@ -84,9 +96,18 @@ pub struct SplitGrads<'a> {
 
 /// Backward through the split layer from `dz` = dL/d(pre-activation) `[B * N, h]`, with
 /// `state_delta[..B * h]` the scratch for the per-state sums `dZ_s`.
-pub fn backward_split(gemm: GemmConfig, layer: &Linear, params: &[f32], input: SplitInput, dz: &[f32], state_delta: &mut [f32], out: SplitGrads) {
+pub fn backward_split(
+    gemm: GemmConfig,
+    layer: &Linear,
+    params: &[f32],
+    input: SplitInput,
+    dz: &[f32],
+    state_delta: &mut [f32],
+    out: SplitGrads,
+) {
     input.check(layer);
-    let (h, n_states, rows, ds, da) = (layer.fan_out, input.n_states(), input.rows(), input.state_dim(), input.action_dim());
+    let (h, n_states, rows, ds, da) =
+        (layer.fan_out, input.n_states(), input.rows(), input.state_dim(), input.action_dim());
     let dz_all = MatRef::new(&dz[..rows * h], rows, h);
     let state_delta = &mut state_delta[..n_states * h];
     let need_state_delta = out.params.is_some() || out.states.is_some();
