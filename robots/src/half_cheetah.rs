@@ -18,7 +18,7 @@
 
 use crate::env::{BoxSpace, Env, EnvError, Info, Step};
 use crate::kwargs::Kwargs;
-use crate::mujoco_env::MujocoEnv;
+use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
 
 /// Keyword parameters and their defaults (identical in v4 and v5).
@@ -93,14 +93,8 @@ impl Env for HalfCheetah {
     }
 
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
-        self.base.begin_reset(seed);
-        let s = self.p.reset_noise_scale;
-        let (nq, nv) = (self.base.model.nq, self.base.model.nv);
-        let qpos: Vec<f64> =
-            self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
         // Gaussian velocity noise: init_qvel + s * standard_normal(nv).
-        let qvel: Vec<f64> = self.base.normal(s, nv).iter().zip(&self.base.init_qvel).map(|(n, q)| q + n).collect();
-        self.base.set_state(&qpos, &qvel).expect("reset state is finite and sized");
+        self.base.reset_model(seed, self.p.reset_noise_scale, VelocityNoise::Normal);
         let mut info = Info::default();
         if self.version == Version::V5 {
             info.set("x_position", self.base.data.qpos[0]);

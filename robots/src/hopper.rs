@@ -16,7 +16,7 @@
 
 use crate::env::{BoxSpace, Env, EnvError, Info, Step};
 use crate::kwargs::Kwargs;
-use crate::mujoco_env::MujocoEnv;
+use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
 
 /// Keyword parameters and their defaults (identical in v4 and v5).
@@ -132,14 +132,7 @@ impl Env for Hopper {
     }
 
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
-        self.base.begin_reset(seed);
-        let s = self.p.reset_noise_scale;
-        let (nq, nv) = (self.base.model.nq, self.base.model.nv);
-        let qpos: Vec<f64> =
-            self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
-        let qvel: Vec<f64> =
-            self.base.uniform(-s, s, nv).iter().zip(&self.base.init_qvel).map(|(n, q)| q + n).collect();
-        self.base.set_state(&qpos, &qvel).expect("reset state is finite and sized");
+        self.base.reset_model(seed, self.p.reset_noise_scale, VelocityNoise::Uniform);
         let mut info = Info::default();
         if self.version == Version::V5 {
             self.state_info(&mut info);

@@ -20,7 +20,7 @@
 
 use crate::env::{BoxSpace, Env, EnvError, Info, Step};
 use crate::kwargs::Kwargs;
-use crate::mujoco_env::MujocoEnv;
+use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
 use sim::derived::{self, Derived};
 
@@ -234,14 +234,7 @@ impl Env for Humanoid {
         o
     }
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
-        self.base.begin_reset(seed);
-        let s = self.p.reset_noise_scale;
-        let (nq, nv) = (self.base.model.nq, self.base.model.nv);
-        let qpos: Vec<f64> =
-            self.base.uniform(-s, s, nq).iter().zip(&self.base.init_qpos).map(|(n, q)| q + n).collect();
-        let qvel: Vec<f64> =
-            self.base.uniform(-s, s, nv).iter().zip(&self.base.init_qvel).map(|(n, q)| q + n).collect();
-        self.base.set_state(&qpos, &qvel).expect("reset state is finite and sized");
+        let (qpos, _) = self.base.reset_model(seed, self.p.reset_noise_scale, VelocityNoise::Uniform);
         self.cfrc_ext.iter_mut().for_each(|f| *f = [0.0; 6]);
         let mut info = Info::default();
         if self.version == Version::V5 {

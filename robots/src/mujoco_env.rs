@@ -13,6 +13,15 @@ use std::sync::Arc;
 pub const MAX_ABS_QPOS: f64 = 1e6;
 pub const MAX_ABS_QVEL: f64 = 1e5;
 
+/// How a task's reset draws the initial velocity noise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VelocityNoise {
+    /// U(-scale, scale), like the positions.
+    Uniform,
+    /// scale * N(0, 1).
+    Normal,
+}
+
 /// Model, state and bookkeeping of one task instance. Cloning shares the model.
 #[derive(Clone)]
 pub struct MujocoEnv {
@@ -59,6 +68,22 @@ impl MujocoEnv {
         self.elapsed = 0;
         // mj_resetData zeroes ctrl (Humanoid's observation shows qfrc_actuator of the reset state).
         self.data.ctrl.iter_mut().for_each(|c| *c = 0.0);
+    }
+
+    /// Gymnasium's `reset` + `reset_model`: reseed when `seed` is given, restart the episode and set
+    /// qpos = init_qpos + U(-scale, scale), qvel = init_qvel + U(-scale, scale) or scale * N(0, 1)
+    /// (per task). Returns the state set.
+    pub fn reset_model(&mut self, seed: Option<u64>, scale: f64, velocity: VelocityNoise) -> (Vec<f64>, Vec<f64>) {
+        self.begin_reset(seed);
+        let (nq, nv) = (self.model.nq, self.model.nv);
+        let qpos: Vec<f64> = self.uniform(-scale, scale, nq).iter().zip(&self.init_qpos).map(|(n, q)| q + n).collect();
+        let noise = match velocity {
+            VelocityNoise::Uniform => self.uniform(-scale, scale, nv),
+            VelocityNoise::Normal => self.normal(scale, nv),
+        };
+        let qvel: Vec<f64> = noise.iter().zip(&self.init_qvel).map(|(n, q)| q + n).collect();
+        self.set_state(&qpos, &qvel).expect("reset state is finite and sized");
+        (qpos, qvel)
     }
 
     /// `n` samples of U[low, high).
