@@ -231,19 +231,13 @@ impl Env for Ant {
         (self.obs(), info)
     }
     fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+        // The reward reads positions before and after the step as MuJoCo's data holds them.
         let before = self.main_xy();
         let stable = self.base.do_simulation(action)?;
-        derived::compute(&self.base.model, &self.base.data, &mut self.derived);
+        // Gymnasium calls mj_rnePostConstraint after stepping: cfrc_ext of the last RK stage.
+        derived::external_forces(&self.base.model, &self.base.data, &mut self.derived);
         self.cfrc_ext.copy_from_slice(&self.derived.cfrc_ext);
-        let (reward, terminated, mut info) = self.reward(before, action);
-        info.unstable = !stable;
-        Ok(Step {
-            obs: self.obs(),
-            reward: if stable { reward } else { 0.0 },
-            terminated: terminated || !stable,
-            truncated: self.base.truncated(),
-            info,
-        })
+        Ok(crate::assemble_step(self, self.reward(before, action), stable))
     }
     /// After `set_state(prev)` the torso's xpos is its qpos position, which is what the step starts from.
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {

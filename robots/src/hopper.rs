@@ -141,9 +141,8 @@ impl Env for Hopper {
     }
 
     fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
-        let prev_qpos = self.base.data.qpos.clone();
         let stable = self.base.do_simulation(action)?;
-        Ok(crate::finish_step(self, &prev_qpos, action, stable))
+        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable))
     }
 
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {

@@ -71,7 +71,8 @@ pub struct Humanoid {
     version: Version,
     p: HumanoidParams,
     base: MujocoEnv,
-    derived: Derived,
+    /// Work buffers of the derived quantities (obs() recomputes cinert/cvel from `&self`).
+    derived: std::cell::RefCell<Derived>,
     cfrc_ext: Vec<[f64; 6]>,
     total_mass: f64,
 }
@@ -112,11 +113,10 @@ impl Humanoid {
         k.finish()?;
         let model = load_model(&id, "humanoid", xml.as_deref())?;
         let total_mass = model.bodies.iter().map(|b| b.mass).sum();
-        let derived = Derived::new(&model);
+        let derived = std::cell::RefCell::new(Derived::new(&model));
         let nb = model.bodies.len();
         let base = MujocoEnv::new(model, p.frame_skip);
-        let mut h = Humanoid { id, version, p, base, derived, cfrc_ext: vec![[0.0; 6]; nb], total_mass };
-        derived::compute(&h.base.model, &h.base.data, &mut h.derived);
+        let h = Humanoid { id, version, p, base, derived, cfrc_ext: vec![[0.0; 6]; nb], total_mass };
         Ok(h)
     }
 
@@ -215,8 +215,8 @@ impl Env for Humanoid {
         let (b0, d0) = self.parts();
         let skip = if self.p.exclude_current_positions_from_observation { 2 } else { 0 };
         let mut o: Vec<f64> = d.qpos[skip..].iter().chain(d.qvel.iter()).copied().collect();
-        // cinert and cvel of the data's current kinematics (derived is refreshed with them).
-        let mut der = Derived::new(&self.base.model);
+        // cinert and cvel of the data's current kinematics (after a step: the last RK stage).
+        let mut der = self.derived.borrow_mut();
         derived::subtree_com(&self.base.model, d, &mut der);
         derived::com_inertia_velocity(&self.base.model, d, &mut der);
         if self.p.include_cinert_in_observation {
@@ -245,19 +245,15 @@ impl Env for Humanoid {
         (self.obs(), info)
     }
     fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+        // The reward reads positions before and after the step as MuJoCo's data holds them.
         let before = self.mass_center();
         let stable = self.base.do_simulation(action)?;
-        derived::compute(&self.base.model, &self.base.data, &mut self.derived);
-        self.cfrc_ext.copy_from_slice(&self.derived.cfrc_ext);
-        let (reward, terminated, mut info) = self.reward(before, action);
-        info.unstable = !stable;
-        Ok(Step {
-            obs: self.obs(),
-            reward: if stable { reward } else { 0.0 },
-            terminated: terminated || !stable,
-            truncated: self.base.truncated(),
-            info,
-        })
+        // Gymnasium calls mj_rnePostConstraint after stepping: cfrc_ext of the last RK stage.
+        let mut der = self.derived.borrow_mut();
+        derived::external_forces(&self.base.model, &self.base.data, &mut der);
+        self.cfrc_ext.copy_from_slice(&der.cfrc_ext);
+        drop(der);
+        Ok(crate::assemble_step(self, self.reward(before, action), stable))
     }
     /// Evaluates with the mass centre of `prev_qpos` (what a step started from `set_state` sees).
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {

@@ -96,9 +96,8 @@ impl Env for InvertedPendulum {
     }
 
     fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
-        let prev_qpos = self.base.data.qpos.clone();
         let stable = self.base.do_simulation(action)?;
-        Ok(crate::finish_step(self, &prev_qpos, action, stable))
+        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable))
     }
 
     fn evaluate(&self, _prev_qpos: &[f64], _action: &[f64]) -> (f64, bool, Info) {

@@ -131,11 +131,16 @@ pub fn actuator_space(m: &sim::Model) -> BoxSpace {
     BoxSpace { low, high }
 }
 
-/// The common tail of every task's `step`: evaluate the new state, or, if the simulation became
-/// unstable (state rolled back by [`mujoco_env::MujocoEnv::do_simulation`]), end the episode with
-/// zero reward and `info.unstable` set.
+/// The common tail of every task's `step`: evaluate the new state against `prev_qpos`, then
+/// [`assemble_step`].
 pub fn finish_step(env: &dyn Env, prev_qpos: &[f64], action: &[f64], stable: bool) -> Step {
-    let (reward, terminated, mut info) = env.evaluate(prev_qpos, action);
+    assemble_step(env, env.evaluate(prev_qpos, action), stable)
+}
+
+/// A step's result from its (reward, terminated, info), or, if the simulation became unstable
+/// (state rolled back by [`mujoco_env::MujocoEnv::do_simulation`]), the episode's end with zero
+/// reward and `info.unstable` set.
+pub fn assemble_step(env: &dyn Env, (reward, terminated, mut info): (f64, bool, Info), stable: bool) -> Step {
     info.unstable = !stable;
     Step {
         obs: env.obs(),

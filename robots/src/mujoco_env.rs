@@ -128,6 +128,11 @@ impl MujocoEnv {
         Ok(stable)
     }
 
+    /// qpos as it was before the last `do_simulation` (what a step's reward compares against).
+    pub fn qpos_before_step(&self) -> &[f64] {
+        &self.saved_qpos
+    }
+
     pub fn elapsed(&self) -> usize {
         self.elapsed
     }

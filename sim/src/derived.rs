@@ -17,6 +17,8 @@ pub struct Derived {
     pub cvel: Vec<[f64; 6]>,
     /// [torque about c; force] of the contact forces acting on the body.
     pub cfrc_ext: Vec<[f64; 6]>,
+    /// Work buffer: mass of each body's subtree.
+    subtree_mass: Vec<f64>,
 }
 
 impl Derived {
@@ -27,6 +29,7 @@ impl Derived {
             cinert: vec![[0.0; 10]; n],
             cvel: vec![[0.0; 6]; n],
             cfrc_ext: vec![[0.0; 6]; n],
+            subtree_mass: vec![0.0; n],
         }
     }
 }
@@ -34,7 +37,7 @@ impl Derived {
 /// Subtree centres of mass (mass-weighted xipos of each body's subtree).
 pub fn subtree_com(m: &Model, d: &Data, out: &mut Derived) {
     let nb = m.bodies.len();
-    let mut mass = vec![0.0; nb];
+    let mass = &mut out.subtree_mass;
     for b in 0..nb {
         out.subtree_com[b] = d.xipos[m.bodies[b].link] * m.bodies[b].mass;
         mass[b] = m.bodies[b].mass;
@@ -119,6 +122,13 @@ pub fn contact_force_world(m: &Model, d: &Data, con: &crate::data::Contact) -> V
         }
     }
     con.frame.transpose() * local
+}
+
+/// `cfrc_ext` alone (with the subtree centres it is taken about), as Gymnasium's
+/// mj_rnePostConstraint call after a step provides it.
+pub fn external_forces(m: &Model, d: &Data, out: &mut Derived) {
+    subtree_com(m, d, out);
+    contact_forces(m, d, out);
 }
 
 /// All derived quantities.
