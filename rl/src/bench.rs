@@ -115,14 +115,19 @@ fn update(algo: &str, env_id: &str, updates: usize, config: Option<&str>, as_jso
         learner.update(&batch, rng);
         Ok(())
     };
-    for _ in 0..10 {
-        one(&mut learner, &mut obs, &mut env, &mut rng)?;
-    }
-    let t0 = std::time::Instant::now();
-    for _ in 0..updates {
-        one(&mut learner, &mut obs, &mut env, &mut rng)?;
-    }
-    let secs = t0.elapsed().as_secs_f64();
+    // The update runs on a pool worker, as in `rl train`: the B*N-row passes split across the pool
+    // with this thread taking one half, not waiting for two woken workers.
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(rl::train::learner_threads(&cfg)).build()?;
+    let secs = pool.install(|| -> Result<f64> {
+        for _ in 0..10 {
+            one(&mut learner, &mut obs, &mut env, &mut rng)?;
+        }
+        let t0 = std::time::Instant::now();
+        for _ in 0..updates {
+            one(&mut learner, &mut obs, &mut env, &mut rng)?;
+        }
+        Ok(t0.elapsed().as_secs_f64())
+    })?;
     let ups = updates as f64 / secs;
     if as_json {
         println!(

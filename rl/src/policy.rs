@@ -32,13 +32,16 @@ pub fn log1m_tanh2(u: f32) -> f32 {
     2.0 * (std::f32::consts::LN_2 - u - softplus)
 }
 
-/// Standard normal sample (Box-Muller).
+/// Standard normal sample (`rand_distr`'s ziggurat: a few ns, no transcendental on most draws).
 #[inline]
 pub fn std_normal(rng: &mut impl Rng) -> f32 {
-    let u1: f32 = 1.0 - rng.random::<f32>();
-    let u2: f32 = rng.random::<f32>();
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f32::consts::PI * u2).cos()
+    rng.sample(rand_distr::StandardNormal)
 }
+
+/// States per parallel task of [`SquashedGaussian::sample_n`]; each task has its own random stream.
+const SAMPLE_STATES_PER_TASK: usize = 16;
+/// Largest action dimension [`SquashedGaussian::sample_n`] handles (stack buffers).
+const MAX_ACT_DIM: usize = 64;
 
 /// The policy network, its optimiser state and the action bounds.
 #[derive(Clone)]
@@ -165,6 +168,61 @@ impl SquashedGaussian {
             lp += -0.5 * eps[i] * eps[i] - log_sigma[i] - HALF_LOG_2PI - log1m_tanh2(u);
         }
         lp
+    }
+
+    /// `n` reparameterised samples per state for the `states` states of the last [`Self::dist`]:
+    /// `eps` `[states * n, act]` standard normal, `acts` the squashed `mu + sigma eps`, `logp`
+    /// `[states * n]` their exact log-probabilities (eq. 31). Runs in parallel on the current rayon
+    /// pool over groups of states, each group drawing from its own ChaCha8 stream of `seed`, so
+    /// the result depends on `seed` only, not on the thread count.
+    #[allow(clippy::too_many_arguments)]
+    pub fn sample_n(
+        &self,
+        pw: &PolicyWorkspace,
+        states: usize,
+        n: usize,
+        seed: u64,
+        eps: &mut [f32],
+        acts: &mut [f32],
+        logp: &mut [f32],
+    ) {
+        use rand::SeedableRng;
+        use rayon::prelude::*;
+        let a = self.act_dim;
+        assert!(a <= MAX_ACT_DIM, "action dimension {a} above {MAX_ACT_DIM}");
+        let g = SAMPLE_STATES_PER_TASK;
+        let log_scale = self.log_scale_sum() + a as f32 * HALF_LOG_2PI;
+        let rows = states * n;
+        eps[..rows * a]
+            .par_chunks_mut(g * n * a)
+            .zip(acts[..rows * a].par_chunks_mut(g * n * a))
+            .zip(logp[..rows].par_chunks_mut(g * n))
+            .enumerate()
+            .for_each(|(task, ((eps, acts), logp))| {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+                rng.set_stream(task as u64);
+                let mut sigma = [0.0f32; MAX_ACT_DIM];
+                for (s_local, logp) in logp.chunks_mut(n).enumerate() {
+                    let s = task * g + s_local;
+                    let (mu, ls) = (&pw.mu[s * a..(s + 1) * a], &pw.log_sigma[s * a..(s + 1) * a]);
+                    let ls_sum: f32 = ls.iter().sum();
+                    for i in 0..a {
+                        sigma[i] = ls[i].exp();
+                    }
+                    for (k, lp) in logp.iter_mut().enumerate() {
+                        let row = (s_local * n + k) * a;
+                        let mut acc = -log_scale - ls_sum;
+                        for i in 0..a {
+                            let e: f32 = rng.sample(rand_distr::StandardNormal);
+                            let u = mu[i] + sigma[i] * e;
+                            eps[row + i] = e;
+                            acts[row + i] = self.squash(i, u);
+                            acc += -0.5 * e * e - log1m_tanh2(u);
+                        }
+                        *lp = acc;
+                    }
+                }
+            });
     }
 
     /// Deterministic action (squashed mean) for one observation.

@@ -18,6 +18,15 @@ use std::sync::Arc;
 use std::time::Instant;
 
 /// The algorithm being trained.
+/// Threads of the learner's pool: `threads` from the config, 0 meaning all cores.
+pub fn learner_threads(cfg: &TrainConfig) -> usize {
+    if cfg.threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        cfg.threads
+    }
+}
+
 pub enum Learner {
     Otr(Box<Otr>),
     Sac(Box<Sac>),
@@ -25,8 +34,7 @@ pub enum Learner {
 
 impl Learner {
     pub fn new(cfg: &TrainConfig, obs_dim: usize, low: &[f64], high: &[f64], rng: &mut impl Rng) -> Result<Self> {
-        let threads =
-            if cfg.threads == 0 { std::thread::available_parallelism().map_or(1, |n| n.get()) } else { cfg.threads };
+        let threads = learner_threads(cfg);
         Ok(match cfg.algo.as_str() {
             "otr" => {
                 let mut o = Otr::new(cfg.otr.clone(), obs_dim, low, high, rng).map_err(anyhow::Error::msg)?;

@@ -15,8 +15,8 @@
 
 use super::{TwinQ, UpdateStats};
 use crate::buffer::Batch;
-use crate::nn::MlpWorkspace;
-use crate::policy::{std_normal, LogStd, PolicyWorkspace, SquashedGaussian};
+use crate::nn::{eval_split, MlpWorkspace, QEvalWorkspace};
+use crate::policy::{LogStd, PolicyWorkspace, SquashedGaussian};
 use rand::Rng;
 use std::collections::VecDeque;
 
@@ -97,11 +97,12 @@ pub struct Otr {
     pub c_window: VecDeque<f32>,
     obs_dim: usize,
     pw: PolicyWorkspace,
-    qws: MlpWorkspace,
-    qws_many: MlpWorkspace,
+    qws: [MlpWorkspace; 2],
+    qeval: QEvalWorkspace,
+    q2: Vec<f32>,
     next_act: Vec<f32>,
     y: Vec<f32>,
-    d_out: Vec<f32>,
+    d_out: [Vec<f32>; 2],
     eps: Vec<f32>,
     acts: Vec<f32>,
     qmin: Vec<f32>,
@@ -117,11 +118,12 @@ impl Otr {
         let (b, n) = (cfg.batch_size, cfg.n_action_samples);
         Ok(Otr {
             pw: policy.workspace(b),
-            qws: critics.workspace(b, b),
-            qws_many: critics.workspace(b * n, b),
+            qws: critics.workspaces(b, b),
+            qeval: QEvalWorkspace::new(&critics.q[0], b, n, 1),
+            q2: vec![0.0; b * n],
             next_act: vec![0.0; b * act_dim],
             y: vec![0.0; b],
-            d_out: vec![0.0; b * n],
+            d_out: [vec![0.0; b], vec![0.0; b]],
             eps: vec![0.0; b * n * act_dim],
             acts: vec![0.0; b * n * act_dim],
             qmin: vec![0.0; b * n],
@@ -135,10 +137,11 @@ impl Otr {
         })
     }
 
-    /// Threads for the matrix products of the B*N-row passes (the B-row minibatch passes stay on
-    /// one thread: at 256 rows, handing work to a second core costs more than it saves).
+    /// Threads for the B*N-row Q evaluations (the B-row minibatch passes stay on one thread: at
+    /// 256 rows, handing work to a second core costs more than it saves).
     pub fn set_threads(&mut self, threads: usize) {
-        self.qws_many.set_gemm(crate::nn::GemmConfig::with_threads(threads.max(1)));
+        let (b, n) = (self.cfg.batch_size, self.cfg.n_action_samples);
+        self.qeval = QEvalWorkspace::new(&self.critics.q[0], b, n, threads.max(1));
     }
 
     /// One gradient step of Algorithm 1 on `batch` (B transitions).
@@ -149,36 +152,23 @@ impl Otr {
 
         // 1. Critics: target (eqs. 26-27) with a' ~ pi_theta(.|s'), min of the two targets.
         self.policy.act_sample(&mut self.pw, &batch.next_obs, rng, &mut self.next_act);
-        self.y.copy_from_slice(self.critics.target[0].forward_split(&mut self.qws, &batch.next_obs, &self.next_act, 1));
-        let qt2 = self.critics.target[1].forward_split(&mut self.qws, &batch.next_obs, &self.next_act, 1);
+        self.critics.target_min(&mut self.qws, &batch.next_obs, &self.next_act, &mut self.y);
         for r in 0..b {
-            self.y[r] = batch.rew[r] + gamma * (1.0 - batch.done[r]) * self.y[r].min(qt2[r]);
+            self.y[r] = batch.rew[r] + gamma * (1.0 - batch.done[r]) * self.y[r];
         }
         let q_loss = self.critics.regress(&mut self.qws, &batch.obs, &batch.act, &self.y, &mut self.d_out);
         self.critics.polyak(cfg.polyak);
 
         // 2. Policy: N samples per state from the target policy (= the current policy).
         self.policy.dist(&mut self.pw, &batch.obs);
-        for bi in 0..b {
-            for ni in 0..n {
-                for i in 0..a {
-                    let e = std_normal(rng);
-                    let k = (bi * n + ni) * a + i;
-                    self.eps[k] = e;
-                    let u = self.pw.mu[bi * a + i] + self.pw.log_sigma[bi * a + i].exp() * e;
-                    self.acts[k] = self.policy.squash(i, u);
-                }
-                let (mu, ls) = (&self.pw.mu[bi * a..(bi + 1) * a], &self.pw.log_sigma[bi * a..(bi + 1) * a]);
-                self.logp[bi * n + ni] =
-                    self.policy.log_prob(mu, ls, &self.eps[(bi * n + ni) * a..(bi * n + ni + 1) * a]);
-            }
-        }
+        let seed: u64 = rng.random();
+        self.policy.sample_n(&self.pw, b, n, seed, &mut self.eps, &mut self.acts, &mut self.logp);
         // Q(s_b, a_n) over the B*N rows: min of the twin critics.
-        self.q1.copy_from_slice(self.critics.q[0].forward_split(&mut self.qws_many, &batch.obs, &self.acts, n));
+        eval_split(&self.critics.q[0], &mut self.qeval, &batch.obs, &self.acts, n, &mut self.q1);
         if cfg.advantage_q == "min" {
-            let q2 = self.critics.q[1].forward_split(&mut self.qws_many, &batch.obs, &self.acts, n);
+            eval_split(&self.critics.q[1], &mut self.qeval, &batch.obs, &self.acts, n, &mut self.q2);
             for k in 0..b * n {
-                self.q1[k] = self.q1[k].min(q2[k]);
+                self.q1[k] = self.q1[k].min(self.q2[k]);
             }
         }
         let mut mean_q = 0.0;

@@ -10,7 +10,7 @@
 use super::{TwinQ, UpdateStats};
 use crate::buffer::Batch;
 use crate::nn::{Adam, AdamConfig, MlpWorkspace};
-use crate::policy::{log1m_tanh2, std_normal, LogStd, PolicyWorkspace, SquashedGaussian};
+use crate::policy::{log1m_tanh2, LogStd, PolicyWorkspace, SquashedGaussian};
 use rand::Rng;
 
 /// Hyperparameters (SB3 defaults).
@@ -49,18 +49,21 @@ pub struct Sac {
     pub policy: SquashedGaussian,
     pub critics: TwinQ,
     pub log_alpha: f32,
-    alpha_opt: Adam,
+    pub alpha_opt: Adam,
     target_entropy: f32,
+    /// Policy passes on the batch's states (kept for the actor's backward) and next states.
     pw: PolicyWorkspace,
-    qws: MlpWorkspace,
-    qws2: MlpWorkspace,
+    pw_next: PolicyWorkspace,
+    qws: [MlpWorkspace; 2],
+    /// Reparameterised samples on the states (eps, actions, log-probs) and on the next states.
     eps: Vec<f32>,
     act: Vec<f32>,
     logp: Vec<f32>,
+    next_act: Vec<f32>,
+    next_logp: Vec<f32>,
     y: Vec<f32>,
-    d_out: Vec<f32>,
-    d_out2: Vec<f32>,
-    q1: Vec<f32>,
+    d_out: [Vec<f32>; 2],
+    q_pi: [Vec<f32>; 2],
     dq_da: Vec<f32>,
 }
 
@@ -75,15 +78,16 @@ impl Sac {
             alpha_opt: Adam::new(1, AdamConfig::with_lr(cfg.lr)),
             target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f32)),
             pw: policy.workspace(b),
-            qws: critics.workspace(b, b),
-            qws2: critics.workspace(b, b),
+            pw_next: policy.workspace(b),
+            qws: critics.workspaces(b, b),
             eps: vec![0.0; b * act_dim],
             act: vec![0.0; b * act_dim],
             logp: vec![0.0; b],
+            next_act: vec![0.0; b * act_dim],
+            next_logp: vec![0.0; b],
             y: vec![0.0; b],
-            d_out: vec![0.0; b],
-            d_out2: vec![0.0; b],
-            q1: vec![0.0; b],
+            d_out: [vec![0.0; b], vec![0.0; b]],
+            q_pi: [vec![0.0; b], vec![0.0; b]],
             dq_da: vec![0.0; b * act_dim],
             cfg,
             policy,
@@ -91,67 +95,59 @@ impl Sac {
         }
     }
 
-    /// Reparameterised samples for `obs` into self.act / self.eps / self.logp (mu, sigma in pw).
-    fn sample(&mut self, obs: &[f32], rng: &mut impl Rng) {
-        let a = self.policy.act_dim;
-        let rows = self.policy.dist(&mut self.pw, obs);
-        for r in 0..rows {
-            for i in 0..a {
-                let k = r * a + i;
-                self.eps[k] = std_normal(rng);
-                let u = self.pw.mu[k] + self.pw.log_sigma[k].exp() * self.eps[k];
-                self.act[k] = self.policy.squash(i, u);
-            }
-            self.logp[r] = self.policy.log_prob(
-                &self.pw.mu[r * a..(r + 1) * a],
-                &self.pw.log_sigma[r * a..(r + 1) * a],
-                &self.eps[r * a..(r + 1) * a],
-            );
-        }
-    }
-
-    /// Threads for the matrix products. SAC's passes are B = 256 rows, where a second core costs
-    /// more than it saves, so they stay on one thread whatever is asked.
+    /// Threads: the twin critics' passes run side by side on the current rayon pool (two
+    /// threads at most); a 256-row product is not split further.
     pub fn set_threads(&mut self, _threads: usize) {}
 
     pub fn update(&mut self, batch: &Batch, rng: &mut impl Rng) -> UpdateStats {
         let (b, a) = (self.cfg.batch_size, self.policy.act_dim);
         let gamma = self.cfg.gamma;
-        // Entropy coefficient (SB3 order: alpha from the current policy's samples first).
-        self.sample(&batch.obs, rng);
-        let mean_logp = self.logp.iter().sum::<f32>() / b as f32;
-        let g = [-(mean_logp + self.target_entropy)];
-        let mut la = [self.log_alpha];
-        self.alpha_opt.step(&mut la, &g);
-        self.log_alpha = la[0];
+        // a ~ pi(.|s), reparameterised; used by the entropy coefficient and the actor (SB3 order).
+        self.policy.dist(&mut self.pw, &batch.obs);
+        self.policy.sample_n(&self.pw, b, 1, rng.random(), &mut self.eps, &mut self.act, &mut self.logp);
+        // alpha: this step uses the coefficient before its own update, as SB3 does.
         let alpha = self.log_alpha.exp();
+        let mean_logp = self.logp.iter().sum::<f32>() / b as f32;
+        let mut la = [self.log_alpha];
+        self.alpha_opt.step(&mut la, &[-(mean_logp + self.target_entropy)]);
+        self.log_alpha = la[0];
 
-        // Critics.
-        self.sample(&batch.next_obs, rng);
-        self.y.copy_from_slice(self.critics.target[0].forward_split(&mut self.qws, &batch.next_obs, &self.act, 1));
-        let qt2 = self.critics.target[1].forward_split(&mut self.qws, &batch.next_obs, &self.act, 1);
+        // Critics: y = r + gamma (1 - d) (min_i Q_target_i(s', a') - alpha log pi(a'|s')).
+        self.policy.dist(&mut self.pw_next, &batch.next_obs);
+        let mut scratch = std::mem::take(&mut self.dq_da);
+        self.policy.sample_n(&self.pw_next, b, 1, rng.random(), &mut scratch, &mut self.next_act, &mut self.next_logp);
+        self.dq_da = scratch;
+        self.critics.target_min(&mut self.qws, &batch.next_obs, &self.next_act, &mut self.y);
         for r in 0..b {
-            let soft = self.y[r].min(qt2[r]) - alpha * self.logp[r];
+            let soft = self.y[r] - alpha * self.next_logp[r];
             self.y[r] = batch.rew[r] + gamma * (1.0 - batch.done[r]) * soft;
         }
         let q_loss = self.critics.regress(&mut self.qws, &batch.obs, &batch.act, &self.y, &mut self.d_out);
 
-        // Actor through min_i Q_i(s, a(u)): each critic's forward cache stays in its workspace.
-        self.sample(&batch.obs, rng);
-        self.q1.copy_from_slice(self.critics.q[0].forward_split(&mut self.qws, &batch.obs, &self.act, 1));
-        let q2 = self.critics.q[1].forward_split(&mut self.qws2, &batch.obs, &self.act, 1);
+        // Actor through min_i Q_i(s, a(u)) with the updated critics, the twins side by side.
+        {
+            let ([c0, c1], [w0, w1], [q0, q1]) = (&self.critics.q, &mut self.qws, &mut self.q_pi);
+            let (obs, act) = (&batch.obs, &self.act);
+            rayon::join(
+                || q0.copy_from_slice(c0.forward_split(w0, obs, act, 1)),
+                || q1.copy_from_slice(c1.forward_split(w1, obs, act, 1)),
+            );
+        }
         let (mut mean_q, mut pi_loss) = (0.0, 0.0);
         for r in 0..b {
-            let qmin = self.q1[r].min(q2[r]);
+            let (q1, q2) = (self.q_pi[0][r], self.q_pi[1][r]);
+            let qmin = q1.min(q2);
             mean_q += qmin / b as f32;
             pi_loss += (alpha * self.logp[r] - qmin) / b as f32;
             // dQmin/dQ1 and dQmin/dQ2 select the smaller critic on each row.
-            self.d_out[r] = if self.q1[r] <= q2[r] { 1.0 } else { 0.0 };
-            self.d_out2[r] = 1.0 - self.d_out[r];
+            self.d_out[0][r] = if q1 <= q2 { 1.0 } else { 0.0 };
+            self.d_out[1][r] = 1.0 - self.d_out[0][r];
         }
-        self.critics.q[0].input_grad(&mut self.qws, &self.d_out);
-        self.critics.q[1].input_grad(&mut self.qws2, &self.d_out2);
-        let (g1, g2) = (self.qws.action_grad(), self.qws2.action_grad());
+        {
+            let ([c0, c1], [w0, w1], [d0, d1]) = (&self.critics.q, &mut self.qws, &self.d_out);
+            rayon::join(|| c0.input_grad(w0, &d0[..b]), || c1.input_grad(w1, &d1[..b]));
+        }
+        let (g1, g2) = (self.qws[0].action_grad(), self.qws[1].action_grad());
         for k in 0..b * a {
             self.dq_da[k] = g1[k] + g2[k];
         }

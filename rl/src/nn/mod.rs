@@ -24,6 +24,7 @@ pub mod linear;
 pub mod mlp;
 mod par;
 pub mod polyak;
+pub mod qeval;
 pub mod split;
 
 pub use activation::Activation;
@@ -34,3 +35,4 @@ pub use init::{init_linear, linear_bound};
 pub use linear::{GradMode, Linear};
 pub use mlp::{Mlp, MlpWorkspace};
 pub use polyak::polyak_update;
+pub use qeval::{eval_split, QEvalWorkspace};
