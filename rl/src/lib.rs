@@ -2,6 +2,7 @@
 //! activations, backward, PyTorch-default initialisation, Adam, Polyak averaging).
 pub mod algo;
 pub mod buffer;
+pub mod checkpoint;
 pub mod config;
 pub mod export;
 pub mod nn;

@@ -63,6 +63,7 @@ fn main() {
             eval_every: None,
             print_config: false,
             quiet: false,
+            resume: None,
         }),
         Some(Cmd::Envs { json }) => envs(json),
         Some(Cmd::Describe { env, kwargs, json }) => describe::run(&env, &kwargs, json),
@@ -114,6 +115,10 @@ struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Continue the run in this directory from its last checkpoint (with its own config.toml;
+    /// only --steps, to change the total, and --quiet may be given with it).
+    #[arg(long, value_name = "DIR")]
+    resume: Option<std::path::PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -169,27 +174,58 @@ fn train_config(a: &TrainArgs) -> Result<rl::config::TrainConfig> {
 }
 
 fn train(a: TrainArgs) -> Result<()> {
-    let cfg = train_config(&a)?;
-    if a.print_config {
-        print!("{}", cfg.to_toml());
-        return Ok(());
-    }
-    let out = a.out.clone().unwrap_or_else(|| rl::train::default_run_dir(&cfg));
-    println!(
-        "rl train: {} on {} for {} env steps (seed {}), into {}/",
-        cfg.algo,
-        cfg.env,
-        cfg.steps,
-        cfg.seed,
-        out.display()
-    );
+    let mut trainer = if let Some(dir) = &a.resume {
+        let others = [
+            ("--env", a.env.is_some()),
+            ("--algo", a.algo.is_some()),
+            ("--seed", a.seed.is_some()),
+            ("--out", a.out.is_some()),
+            ("--config", a.config.is_some()),
+            ("--envs", a.envs.is_some()),
+            ("--start-steps", a.start_steps.is_some()),
+            ("--update-after", a.update_after.is_some()),
+            ("--eval-every", a.eval_every.is_some()),
+            ("--print-config", a.print_config),
+        ];
+        if let Some((flag, _)) = others.iter().find(|(_, given)| *given) {
+            anyhow::bail!("{flag} cannot be combined with --resume: the run continues with its own config.toml");
+        }
+        let t = rl::train::Trainer::resume(dir, a.steps)?;
+        let cfg = t.config();
+        println!(
+            "rl train: resuming {} on {} at step {} of {} (seed {}), in {}/",
+            cfg.algo,
+            cfg.env,
+            t.step(),
+            cfg.steps,
+            cfg.seed,
+            dir.display()
+        );
+        t
+    } else {
+        let cfg = train_config(&a)?;
+        if a.print_config {
+            print!("{}", cfg.to_toml());
+            return Ok(());
+        }
+        let out = a.out.clone().unwrap_or_else(|| rl::train::default_run_dir(&cfg));
+        println!(
+            "rl train: {} on {} for {} env steps (seed {}), into {}/",
+            cfg.algo,
+            cfg.env,
+            cfg.steps,
+            cfg.seed,
+            out.display()
+        );
+        rl::train::Trainer::new(&cfg, &out)?
+    };
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let s2 = stop.clone();
     let _ = ctrlc::set_handler(move || {
         eprintln!("\ninterrupted: finishing the current step, evaluating and saving before exit");
         s2.store(true, std::sync::atomic::Ordering::SeqCst);
     });
-    let summary = rl::train::run(&cfg, &out, &rl::train::RunOptions { progress: !a.quiet }, stop)?;
+    let summary = trainer.run(&rl::train::RunOptions { progress: !a.quiet }, stop)?;
     println!(
         "done: {} steps, last eval {}, best {}{}",
         summary.steps,

@@ -4,6 +4,7 @@
 
 use crate::algo::{otr::Otr, sac::Sac, UpdateStats};
 use crate::buffer::{Batch, ReplayBuffer};
+use crate::checkpoint::{Checkpointed, TensorStore};
 use crate::config::TrainConfig;
 use crate::export::ExportedPolicy;
 use crate::policy::{PolicyWorkspace, SquashedGaussian};
@@ -17,7 +18,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-/// The algorithm being trained.
 /// Threads of the learner's pool: `threads` from the config, 0 meaning all cores.
 pub fn learner_threads(cfg: &TrainConfig) -> usize {
     if cfg.threads == 0 {
@@ -27,6 +27,7 @@ pub fn learner_threads(cfg: &TrainConfig) -> usize {
     }
 }
 
+/// The algorithm being trained.
 pub enum Learner {
     Otr(Box<Otr>),
     Sac(Box<Sac>),
@@ -127,170 +128,409 @@ pub struct RunSummary {
 const CSV_HEADER: &str =
     "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,train_return,bytes_per_transition";
 
-/// Train from scratch into `out`.
-pub fn run(cfg: &TrainConfig, out: &Path, opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
-    cfg.validate()?;
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    crate::util::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
-    let k = cfg.envs;
-    let mut venv = VecEnv::new(&cfg.env, &cfg.env_kwargs, k)?;
-    venv.reset(Some(cfg.seed));
-    let (od, ad) = (venv.obs_dim(), venv.action_dim());
-    let space = venv.action_space().clone();
-    let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0001);
-    let mut act_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0002);
-    let mut upd_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0003);
-    let mut learner = Learner::new(cfg, od, &space.low, &space.high, &mut init_rng)?;
-    let mut buffer = ReplayBuffer::new(cfg.buffer_size, k, od, ad);
-    let mut batch = Batch::new(learner.batch_size(), od, ad);
-    let mut pw: PolicyWorkspace = learner.policy().workspace(k);
+/// Format tag of `checkpoint/state.json`.
+pub const CHECKPOINT_FORMAT: &str = "rl-checkpoint/1";
 
-    let mut csv = std::fs::File::create(out.join("metrics.csv"))
-        .with_context(|| format!("cannot create {}", out.join("metrics.csv").display()))?;
-    writeln!(csv, "{CSV_HEADER}")?;
-    let bar = if opts.progress { Some(progress_bar(cfg.steps as u64)) } else { None };
-    let t0 = Instant::now();
-    let mut obs32 = vec![0.0f32; k * od];
-    let mut act32 = vec![0.0f32; k * ad];
-    let mut act = vec![0.0f64; k * ad];
-    let mut prev_obs = venv.obs().to_vec();
-    let mut stats = UpdateStats::default();
-    let (mut step, mut episodes, mut dropped) = (0usize, 0usize, 0usize);
-    let mut recent_returns: std::collections::VecDeque<f64> = Default::default();
-    let (mut last_eval, mut best_eval): (Option<(f64, f64)>, Option<f64>) = (None, None);
-    let mut next_eval = cfg.eval_every.max(1);
-    let mut next_ckpt = cfg.checkpoint_every.max(1);
-    let mut last_fps_t = (Instant::now(), 0usize);
-    let mut interrupted = false;
-    while step < cfg.steps {
-        // Act: uniform random for start_steps, then the stochastic policy.
-        if step < cfg.start_steps {
-            for i in 0..k * ad {
-                let j = i % ad;
-                act[i] = act_rng.random_range(space.low[j]..space.high[j]);
-            }
-        } else {
-            for (o, &x) in obs32.iter_mut().zip(&prev_obs) {
-                *o = x as f32;
-            }
-            learner.policy().act_sample(&mut pw, &obs32, &mut act_rng, &mut act32);
-            for (a, &x) in act.iter_mut().zip(&act32) {
-                *a = x as f64;
+/// Counters, generators and env episodes of a run between two steps: `checkpoint/state.json`.
+/// With `learner.safetensors` (networks, Adam moments, algorithm scalars) and `buffer.bin` (the
+/// replay buffer) beside it, a run continues from it exactly as if never stopped.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct RunState {
+    pub format: String,
+    pub env: String,
+    pub algo: String,
+    pub step: usize,
+    pub episodes: usize,
+    pub dropped_unstable: usize,
+    pub recent_returns: Vec<f64>,
+    pub last_eval: Option<(f64, f64)>,
+    pub best_eval: Option<f64>,
+    pub next_eval: usize,
+    pub next_ckpt: usize,
+    /// Wall seconds spent before this checkpoint (metrics.csv's clock continues from it).
+    pub wall_s: f64,
+    /// The last update's statistics: q_loss, pi_loss, scale, mean_log_std, mean_q.
+    pub stats: [f32; 5],
+    pub act_rng: robots::RngState,
+    pub upd_rng: robots::RngState,
+    pub venv: robots::VecEnvState,
+}
+
+impl Checkpointed for Learner {
+    fn save(&self, prefix: &str, store: &mut TensorStore) {
+        match self {
+            Learner::Otr(o) => o.save(prefix, store),
+            Learner::Sac(s) => s.save(prefix, store),
+        }
+    }
+
+    fn load(&mut self, prefix: &str, store: &TensorStore) -> Result<()> {
+        match self {
+            Learner::Otr(o) => o.load(prefix, store),
+            Learner::Sac(s) => s.load(prefix, store),
+        }
+    }
+}
+
+/// A training run in progress: everything `rl train` holds between steps.
+pub struct Trainer {
+    cfg: TrainConfig,
+    out: PathBuf,
+    venv: VecEnv,
+    learner: Learner,
+    buffer: ReplayBuffer,
+    batch: Batch,
+    pw: PolicyWorkspace,
+    act_rng: ChaCha8Rng,
+    upd_rng: ChaCha8Rng,
+    step: usize,
+    episodes: usize,
+    dropped: usize,
+    recent_returns: std::collections::VecDeque<f64>,
+    last_eval: Option<(f64, f64)>,
+    best_eval: Option<f64>,
+    next_eval: usize,
+    next_ckpt: usize,
+    stats: UpdateStats,
+    wall_before: f64,
+}
+
+impl Trainer {
+    /// A fresh run of `cfg` into `out` (creates it; writes `config.toml` and the metrics header).
+    pub fn new(cfg: &TrainConfig, out: &Path) -> Result<Trainer> {
+        cfg.validate()?;
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+        crate::util::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
+        crate::util::write_atomic(&out.join("metrics.csv"), format!("{CSV_HEADER}\n").as_bytes())?;
+        let t = Trainer::build(cfg, out)?;
+        Ok(t)
+    }
+
+    /// The objects of a run of `cfg`, at step 0.
+    fn build(cfg: &TrainConfig, out: &Path) -> Result<Trainer> {
+        let k = cfg.envs;
+        let mut venv = VecEnv::new(&cfg.env, &cfg.env_kwargs, k)?;
+        venv.reset(Some(cfg.seed));
+        let (od, ad) = (venv.obs_dim(), venv.action_dim());
+        let space = venv.action_space().clone();
+        let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0001);
+        let learner = Learner::new(cfg, od, &space.low, &space.high, &mut init_rng)?;
+        let batch = Batch::new(learner.batch_size(), od, ad);
+        let pw = learner.policy().workspace(k);
+        Ok(Trainer {
+            out: out.to_path_buf(),
+            venv,
+            buffer: ReplayBuffer::new(cfg.buffer_size, k, od, ad),
+            batch,
+            pw,
+            learner,
+            act_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0002),
+            upd_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0003),
+            step: 0,
+            episodes: 0,
+            dropped: 0,
+            recent_returns: Default::default(),
+            last_eval: None,
+            best_eval: None,
+            next_eval: cfg.eval_every.max(1),
+            next_ckpt: cfg.checkpoint_every.max(1),
+            stats: UpdateStats::default(),
+            wall_before: 0.0,
+            cfg: cfg.clone(),
+        })
+    }
+
+    /// Continue the run in `out` from its checkpoint (`out/checkpoint/`, or `checkpoint.old/` if a
+    /// crash came between the two renames of a checkpoint write), with its own `config.toml`;
+    /// `steps` extends (or shortens) the total. metrics.csv keeps its rows up to the checkpoint.
+    pub fn resume(out: &Path, steps: Option<usize>) -> Result<Trainer> {
+        let cfg_path = out.join("config.toml");
+        let mut cfg = TrainConfig::from_file(&cfg_path.to_string_lossy())
+            .with_context(|| format!("{}: not a run directory", out.display()))?;
+        if let Some(s) = steps {
+            cfg.steps = s;
+        }
+        let dir = [out.join("checkpoint"), out.join("checkpoint.old")]
+            .into_iter()
+            .find(|d| d.join("state.json").is_file())
+            .ok_or_else(|| anyhow::anyhow!("{}: no checkpoint/state.json to resume from", out.display()))?;
+        let state_path = dir.join("state.json");
+        let text = std::fs::read_to_string(&state_path)?;
+        let st: RunState =
+            serde_json::from_str(&text).with_context(|| format!("{}: not a checkpoint", state_path.display()))?;
+        if st.format != CHECKPOINT_FORMAT {
+            anyhow::bail!("{}: format {:?}, this rl reads {CHECKPOINT_FORMAT:?}", state_path.display(), st.format);
+        }
+        if st.env != cfg.env || st.algo != cfg.algo {
+            anyhow::bail!(
+                "{}: checkpoint of {} on {}, config.toml says {} on {}",
+                state_path.display(),
+                st.algo,
+                st.env,
+                cfg.algo,
+                cfg.env
+            );
+        }
+        let mut t = Trainer::build(&cfg, out)?;
+        let lpath = dir.join("learner.safetensors");
+        let store = TensorStore::from_bytes(
+            &std::fs::read(&lpath).with_context(|| format!("cannot read {}", lpath.display()))?,
+        )
+        .with_context(|| lpath.display().to_string())?;
+        t.learner.load("", &store).with_context(|| lpath.display().to_string())?;
+        let bpath = dir.join("buffer.bin");
+        let bytes = std::fs::read(&bpath).with_context(|| format!("cannot read {}", bpath.display()))?;
+        t.buffer = ReplayBuffer::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", bpath.display()))?;
+        t.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
+        let rng = |r: &robots::RngState| r.to_rng().map_err(|e| anyhow::anyhow!("{}: {e}", state_path.display()));
+        t.act_rng = rng(&st.act_rng)?;
+        t.upd_rng = rng(&st.upd_rng)?;
+        t.step = st.step;
+        t.episodes = st.episodes;
+        t.dropped = st.dropped_unstable;
+        t.recent_returns = st.recent_returns.iter().copied().collect();
+        t.last_eval = st.last_eval;
+        t.best_eval = st.best_eval;
+        t.next_eval = st.next_eval;
+        t.next_ckpt = st.next_ckpt;
+        t.wall_before = st.wall_s;
+        let [q_loss, pi_loss, scale, mean_log_std, mean_q] = st.stats;
+        t.stats = UpdateStats { q_loss, pi_loss, scale, mean_log_std, mean_q };
+        // metrics.csv: the header and the rows up to the checkpoint's step.
+        let csv_path = out.join("metrics.csv");
+        let old = std::fs::read_to_string(&csv_path).unwrap_or_default();
+        let mut kept = format!("{CSV_HEADER}\n");
+        for line in old.lines().skip(1) {
+            let row_step: Option<usize> = line.split(',').next().and_then(|s| s.parse().ok());
+            if row_step.is_some_and(|s| s <= st.step) {
+                kept.push_str(line);
+                kept.push('\n');
             }
         }
-        venv.step(&act)?;
-        for i in 0..k {
-            let unstable = venv.infos()[i].unstable;
-            if unstable {
-                // The env rolled back and ended the episode: keep this transition out of D.
-                dropped += 1;
+        crate::util::write_atomic(&csv_path, kept.as_bytes())?;
+        Ok(t)
+    }
+
+    pub fn config(&self) -> &TrainConfig {
+        &self.cfg
+    }
+
+    pub fn step(&self) -> usize {
+        self.step
+    }
+
+    /// Run until `cfg.steps` (or `stop_at_return`, or `stop`), on a rayon pool of the learner's
+    /// threads (the B*N-row passes split across it with this thread taking a share).
+    pub fn run(&mut self, opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(learner_threads(&self.cfg)).build()?;
+        pool.install(|| self.run_loop(opts, stop))
+    }
+
+    fn run_loop(&mut self, opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
+        let cfg = self.cfg.clone();
+        let (k, od, ad) = (cfg.envs, self.venv.obs_dim(), self.venv.action_dim());
+        let space = self.venv.action_space().clone();
+        let csv_path = self.out.join("metrics.csv");
+        let mut csv = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&csv_path)
+            .with_context(|| format!("cannot open {}", csv_path.display()))?;
+        let bar = if opts.progress { Some(progress_bar(cfg.steps as u64)) } else { None };
+        if let Some(b) = &bar {
+            b.set_position(self.step.min(cfg.steps) as u64);
+        }
+        let t0 = Instant::now();
+        let mut obs32 = vec![0.0f32; k * od];
+        let mut act32 = vec![0.0f32; k * ad];
+        let mut act = vec![0.0f64; k * ad];
+        let mut prev_obs = self.venv.obs().to_vec();
+        let mut last_fps_t = (Instant::now(), self.step);
+        let mut interrupted = false;
+        while self.step < cfg.steps {
+            // Act: uniform random for start_steps, then the stochastic policy.
+            if self.step < cfg.start_steps {
+                for i in 0..k * ad {
+                    let j = i % ad;
+                    act[i] = self.act_rng.random_range(space.low[j]..space.high[j]);
+                }
             } else {
-                let o = &prev_obs[i * od..(i + 1) * od];
-                buffer
-                    .add(
-                        i,
-                        o,
-                        &act[i * ad..(i + 1) * ad],
-                        venv.rewards()[i],
-                        venv.final_obs_row(i),
-                        venv.terminated()[i],
-                        venv.done(i),
-                    )
-                    .with_context(|| format!("step {step}: env {i} produced a transition the buffer refuses"))?;
-            }
-            if venv.done(i) {
-                episodes += 1;
-                recent_returns.push_back(venv.final_returns()[i]);
-                if recent_returns.len() > 10 {
-                    recent_returns.pop_front();
+                for (o, &x) in obs32.iter_mut().zip(&prev_obs) {
+                    *o = x as f32;
+                }
+                self.learner.policy().act_sample(&mut self.pw, &obs32, &mut self.act_rng, &mut act32);
+                for (a, &x) in act.iter_mut().zip(&act32) {
+                    *a = x as f64;
                 }
             }
-        }
-        prev_obs.copy_from_slice(venv.obs());
-        step += k;
-        // Learn: one gradient step per env step (updates_per_step of them).
-        if step >= cfg.update_after && buffer.len() >= learner.batch_size().min(buffer.capacity()) {
-            for _ in 0..k * cfg.updates_per_step {
-                buffer.sample(&mut upd_rng, learner.batch_size(), &mut batch);
-                stats = learner.update(&batch, &mut upd_rng);
+            self.venv.step(&act)?;
+            for i in 0..k {
+                if self.venv.infos()[i].unstable {
+                    // The env rolled back and ended the episode: keep this transition out of D.
+                    self.dropped += 1;
+                } else {
+                    let o = &prev_obs[i * od..(i + 1) * od];
+                    self.buffer
+                        .add(
+                            i,
+                            o,
+                            &act[i * ad..(i + 1) * ad],
+                            self.venv.rewards()[i],
+                            self.venv.final_obs_row(i),
+                            self.venv.terminated()[i],
+                            self.venv.done(i),
+                        )
+                        .with_context(|| {
+                            format!("step {}: env {i} produced a transition the buffer refuses", self.step)
+                        })?;
+                }
+                if self.venv.done(i) {
+                    self.episodes += 1;
+                    self.recent_returns.push_back(self.venv.final_returns()[i]);
+                    if self.recent_returns.len() > 10 {
+                        self.recent_returns.pop_front();
+                    }
+                }
             }
-        }
-        if let Some(b) = &bar {
-            b.set_position(step.min(cfg.steps) as u64);
-        }
-        let stop_now = stop.load(Ordering::SeqCst);
-        if step >= next_eval || step >= cfg.steps || stop_now {
-            let eval_seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(step as u64);
-            let ev = evaluate(learner.policy(), &cfg.env, &cfg.env_kwargs, cfg.eval_episodes, eval_seed)?;
-            last_eval = Some(ev);
-            let policy = ExportedPolicy::from_policy(learner.policy(), &cfg.env, &cfg.algo);
-            policy.save(&out.join("policy.safetensors"))?;
-            if best_eval.is_none_or(|b| ev.0 > b) {
-                best_eval = Some(ev.0);
-                policy.save(&out.join("best.safetensors"))?;
+            prev_obs.copy_from_slice(self.venv.obs());
+            self.step += k;
+            // Learn: one gradient step per env step (updates_per_step of them).
+            let bs = self.learner.batch_size();
+            if self.step >= cfg.update_after && self.buffer.len() >= bs.min(self.buffer.capacity()) {
+                for _ in 0..k * cfg.updates_per_step {
+                    self.buffer.sample(&mut self.upd_rng, bs, &mut self.batch);
+                    self.stats = self.learner.update(&self.batch, &mut self.upd_rng);
+                }
             }
-            let now = Instant::now();
-            let fps = (step - last_fps_t.1) as f64 / now.duration_since(last_fps_t.0).as_secs_f64().max(1e-9);
-            last_fps_t = (now, step);
-            let train_ret = if recent_returns.is_empty() {
-                f64::NAN
-            } else {
-                recent_returns.iter().sum::<f64>() / recent_returns.len() as f64
-            };
-            writeln!(
-                csv,
-                "{step},{:.3},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{:.1},{episodes},{:.4},{:.1}",
-                t0.elapsed().as_secs_f64(),
-                ev.0,
-                ev.1,
-                stats.q_loss,
-                stats.pi_loss,
-                stats.scale,
-                stats.mean_log_std,
-                stats.mean_q,
-                fps,
-                train_ret,
-                buffer.bytes_per_transition()
-            )?;
-            csv.flush()?;
             if let Some(b) = &bar {
-                b.set_message(format!("eval {:.1} ± {:.1} (best {:.1})", ev.0, ev.1, best_eval.unwrap()));
+                b.set_position(self.step.min(cfg.steps) as u64);
             }
-            while next_eval <= step {
-                next_eval += cfg.eval_every.max(1);
+            let stop_now = stop.load(Ordering::SeqCst);
+            let step = self.step;
+            if step >= self.next_eval || step >= cfg.steps || stop_now {
+                let eval_seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(step as u64);
+                let ev = evaluate(self.learner.policy(), &cfg.env, &cfg.env_kwargs, cfg.eval_episodes, eval_seed)?;
+                self.last_eval = Some(ev);
+                let policy = ExportedPolicy::from_policy(self.learner.policy(), &cfg.env, &cfg.algo);
+                policy.save(&self.out.join("policy.safetensors"))?;
+                if self.best_eval.is_none_or(|b| ev.0 > b) {
+                    self.best_eval = Some(ev.0);
+                    policy.save(&self.out.join("best.safetensors"))?;
+                }
+                let now = Instant::now();
+                let fps = (step - last_fps_t.1) as f64 / now.duration_since(last_fps_t.0).as_secs_f64().max(1e-9);
+                last_fps_t = (now, step);
+                let train_ret = if self.recent_returns.is_empty() {
+                    f64::NAN
+                } else {
+                    self.recent_returns.iter().sum::<f64>() / self.recent_returns.len() as f64
+                };
+                let st = &self.stats;
+                writeln!(
+                    csv,
+                    "{step},{:.3},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{:.1},{},{:.4},{:.1}",
+                    self.wall_before + t0.elapsed().as_secs_f64(),
+                    ev.0,
+                    ev.1,
+                    st.q_loss,
+                    st.pi_loss,
+                    st.scale,
+                    st.mean_log_std,
+                    st.mean_q,
+                    fps,
+                    self.episodes,
+                    train_ret,
+                    self.buffer.bytes_per_transition()
+                )?;
+                csv.flush()?;
+                if let Some(b) = &bar {
+                    b.set_message(format!("eval {:.1} ± {:.1} (best {:.1})", ev.0, ev.1, self.best_eval.unwrap()));
+                }
+                while self.next_eval <= step {
+                    self.next_eval += cfg.eval_every.max(1);
+                }
+                if cfg.stop_at_return.is_some_and(|t| ev.0 >= t) {
+                    break;
+                }
             }
-            if cfg.stop_at_return.is_some_and(|t| ev.0 >= t) {
+            if step >= self.next_ckpt {
+                while self.next_ckpt <= step {
+                    self.next_ckpt += cfg.checkpoint_every.max(1);
+                }
+                self.write_checkpoint(self.wall_before + t0.elapsed().as_secs_f64())?;
+            }
+            if stop_now {
+                interrupted = true;
                 break;
             }
         }
-        if step >= next_ckpt {
-            write_checkpoint(out, cfg, step, &learner)?;
-            while next_ckpt <= step {
-                next_ckpt += cfg.checkpoint_every.max(1);
-            }
+        self.write_checkpoint(self.wall_before + t0.elapsed().as_secs_f64())?;
+        self.wall_before += t0.elapsed().as_secs_f64();
+        if let Some(b) = bar {
+            b.finish();
         }
-        if stop_now {
-            interrupted = true;
-            break;
+        Ok(RunSummary {
+            steps: self.step,
+            last_eval: self.last_eval,
+            best_eval: self.best_eval,
+            interrupted,
+            dropped_unstable: self.dropped,
+        })
+    }
+
+    /// Write `out/checkpoint/` atomically: the files go to `checkpoint.new/`, the old checkpoint is
+    /// renamed to `checkpoint.old/`, the new one into place, then the old one is removed. At every
+    /// instant one complete checkpoint exists under one of the names [`Trainer::resume`] reads.
+    fn write_checkpoint(&self, wall_s: f64) -> Result<()> {
+        let (new, cur, old) =
+            (self.out.join("checkpoint.new"), self.out.join("checkpoint"), self.out.join("checkpoint.old"));
+        if new.exists() {
+            std::fs::remove_dir_all(&new)?;
         }
+        std::fs::create_dir_all(&new)?;
+        let cfg = &self.cfg;
+        ExportedPolicy::from_policy(self.learner.policy(), &cfg.env, &cfg.algo)
+            .save(&new.join("policy.safetensors"))?;
+        let mut store = TensorStore::default();
+        self.learner.save("", &mut store);
+        crate::util::write_atomic(&new.join("learner.safetensors"), &store.to_bytes()?)?;
+        crate::util::write_atomic(&new.join("buffer.bin"), &self.buffer.to_bytes())?;
+        let st = &self.stats;
+        let state = RunState {
+            format: CHECKPOINT_FORMAT.into(),
+            env: cfg.env.clone(),
+            algo: cfg.algo.clone(),
+            step: self.step,
+            episodes: self.episodes,
+            dropped_unstable: self.dropped,
+            recent_returns: self.recent_returns.iter().copied().collect(),
+            last_eval: self.last_eval,
+            best_eval: self.best_eval,
+            next_eval: self.next_eval,
+            next_ckpt: self.next_ckpt,
+            wall_s,
+            stats: [st.q_loss, st.pi_loss, st.scale, st.mean_log_std, st.mean_q],
+            act_rng: robots::RngState::of(&self.act_rng),
+            upd_rng: robots::RngState::of(&self.upd_rng),
+            venv: self.venv.snapshot(),
+        };
+        crate::util::write_atomic(&new.join("state.json"), serde_json::to_string(&state)?.as_bytes())?;
+        if old.exists() {
+            std::fs::remove_dir_all(&old)?;
+        }
+        if cur.exists() {
+            std::fs::rename(&cur, &old)?;
+        }
+        std::fs::rename(&new, &cur)?;
+        if old.exists() {
+            std::fs::remove_dir_all(&old)?;
+        }
+        Ok(())
     }
-    write_checkpoint(out, cfg, step, &learner)?;
-    if let Some(b) = bar {
-        b.finish();
-    }
-    Ok(RunSummary { steps: step, last_eval, best_eval, interrupted, dropped_unstable: dropped })
 }
 
-/// The learner's policy and counters (a full resumable checkpoint is written beside it).
-fn write_checkpoint(out: &Path, cfg: &TrainConfig, step: usize, learner: &Learner) -> Result<()> {
-    let dir = out.join("checkpoint");
-    std::fs::create_dir_all(&dir)?;
-    ExportedPolicy::from_policy(learner.policy(), &cfg.env, &cfg.algo).save(&dir.join("policy.safetensors"))?;
-    crate::util::write_atomic(
-        &dir.join("state.json"),
-        serde_json::json!({"step": step, "env": cfg.env, "algo": cfg.algo}).to_string().as_bytes(),
-    )?;
-    Ok(())
+/// Train from scratch into `out`.
+pub fn run(cfg: &TrainConfig, out: &Path, opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
+    Trainer::new(cfg, out)?.run(opts, stop)
 }
 
 fn progress_bar(total: u64) -> indicatif::ProgressBar {

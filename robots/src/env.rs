@@ -61,6 +61,45 @@ pub enum EnvError {
     Sim(#[from] sim::SimError),
 }
 
+/// The episode in progress of one env, as a checkpoint stores it ([`Env::episode_state`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EpisodeState {
+    pub qpos: Vec<f64>,
+    pub qvel: Vec<f64>,
+    pub elapsed_steps: usize,
+    pub rng: RngState,
+    /// Body positions `xpos` and mass centres `xipos` (flat, 3 per body) as the last step left
+    /// them: from its last Runge-Kutta stage, not the final state (Ant's and Humanoid's rewards
+    /// read them as the "before" position of the next step).
+    pub xpos: Vec<f64>,
+    pub xipos: Vec<f64>,
+}
+
+/// A ChaCha8 generator's position: seed, stream and word position (a decimal string: it is a
+/// 128-bit number, which JSON readers need not hold exactly).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct RngState {
+    pub seed: [u8; 32],
+    pub stream: u64,
+    pub word_pos: String,
+}
+
+impl RngState {
+    pub fn of(rng: &rand_chacha::ChaCha8Rng) -> Self {
+        RngState { seed: rng.get_seed(), stream: rng.get_stream(), word_pos: rng.get_word_pos().to_string() }
+    }
+
+    /// The generator at this position; an error names a malformed word position.
+    pub fn to_rng(&self) -> Result<rand_chacha::ChaCha8Rng, String> {
+        use rand::SeedableRng;
+        let pos: u128 = self.word_pos.parse().map_err(|e| format!("rng word_pos {:?}: {e}", self.word_pos))?;
+        let mut rng = rand_chacha::ChaCha8Rng::from_seed(self.seed);
+        rng.set_stream(self.stream);
+        rng.set_word_pos(pos);
+        Ok(rng)
+    }
+}
+
 /// A Gymnasium-compatible environment (the unwrapped env plus the TimeLimit wrapper).
 pub trait Env: Send {
     /// Registered id, e.g. `Hopper-v4`.
@@ -112,6 +151,12 @@ pub trait Env: Send {
     fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError>;
     /// Steps taken in the current episode.
     fn elapsed_steps(&self) -> usize;
+    /// What a training checkpoint needs to continue the episode in progress exactly: the state,
+    /// the step counter and the reset-noise generator. (The current observation is the caller's
+    /// to keep: where it holds quantities from inside the last step, it cannot be rebuilt.)
+    fn episode_state(&self) -> EpisodeState;
+    /// Continue from an [`EpisodeState`] of an env with the same id and parameters.
+    fn restore_episode_state(&mut self, state: &EpisodeState) -> Result<(), EnvError>;
     /// A copy of this env (same parameters and state) sharing the compiled model, for building
     /// many instances cheaply: a vectorised env keeps one model in memory and cache.
     fn clone_box(&self) -> Box<dyn Env>;

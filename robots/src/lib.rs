@@ -18,8 +18,8 @@ pub mod trace;
 pub mod vec_env;
 pub mod walker2d;
 
-pub use env::{BoxSpace, Env, EnvError, Info, Step};
-pub use vec_env::{VecEnv, VecEnvBuilder};
+pub use env::{BoxSpace, Env, EnvError, EpisodeState, Info, RngState, Step};
+pub use vec_env::{VecEnv, VecEnvBuilder, VecEnvState};
 
 use std::sync::Arc;
 

@@ -137,6 +137,39 @@ impl MujocoEnv {
         self.elapsed
     }
 
+    /// See [`crate::env::Env::episode_state`].
+    pub fn episode_state(&self) -> crate::env::EpisodeState {
+        crate::env::EpisodeState {
+            qpos: self.data.qpos.clone(),
+            qvel: self.data.qvel.clone(),
+            elapsed_steps: self.elapsed,
+            rng: crate::env::RngState::of(&self.rng),
+            xpos: self.data.xpos.iter().flat_map(|v| v.iter().copied()).collect(),
+            xipos: self.data.xipos.iter().flat_map(|v| v.iter().copied()).collect(),
+        }
+    }
+
+    /// See [`crate::env::Env::restore_episode_state`].
+    pub fn restore_episode_state(&mut self, s: &crate::env::EpisodeState) -> Result<(), EnvError> {
+        self.set_state(&s.qpos, &s.qvel)?;
+        let nbody = self.data.xpos.len();
+        if s.xpos.len() != 3 * nbody || s.xipos.len() != 3 * nbody {
+            return Err(EnvError::Kwarg {
+                env: "checkpoint".into(),
+                key: "xpos".into(),
+                msg: format!("{} / {} body coordinates for {nbody} bodies", s.xpos.len(), s.xipos.len()),
+            });
+        }
+        for b in 0..nbody {
+            self.data.xpos[b] = nalgebra::Vector3::from_column_slice(&s.xpos[3 * b..3 * b + 3]);
+            self.data.xipos[b] = nalgebra::Vector3::from_column_slice(&s.xipos[3 * b..3 * b + 3]);
+        }
+        self.rng =
+            s.rng.to_rng().map_err(|msg| EnvError::Kwarg { env: "checkpoint".into(), key: "rng".into(), msg })?;
+        self.elapsed = s.elapsed_steps;
+        Ok(())
+    }
+
     /// TimeLimit's truncation flag after a step.
     pub fn truncated(&self) -> bool {
         self.elapsed >= self.max_episode_steps
@@ -172,6 +205,12 @@ macro_rules! mujoco_env_plumbing {
         }
         fn elapsed_steps(&self) -> usize {
             self.base.elapsed()
+        }
+        fn episode_state(&self) -> $crate::env::EpisodeState {
+            self.base.episode_state()
+        }
+        fn restore_episode_state(&mut self, state: &$crate::env::EpisodeState) -> Result<(), $crate::env::EnvError> {
+            self.base.restore_episode_state(state)
         }
         fn clone_box(&self) -> Box<dyn $crate::env::Env> {
             Box::new(self.clone())

@@ -120,6 +120,18 @@ impl VecEnvBuilder {
     }
 }
 
+/// The episodes in progress of a [`VecEnv`], for checkpoints: each instance's
+/// [`crate::EpisodeState`], the current observations and the running episode statistics.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct VecEnvState {
+    pub id: String,
+    pub envs: Vec<crate::env::EpisodeState>,
+    pub obs: Vec<f64>,
+    pub ep_returns: Vec<f64>,
+    pub ep_lengths: Vec<usize>,
+    pub episodes: usize,
+}
+
 /// K instances of one env, stepped in parallel, with batched outputs and same-step autoreset
 /// (see the [module documentation](self)).
 pub struct VecEnv {
@@ -295,6 +307,60 @@ impl VecEnv {
         }?;
         self.episodes += ended;
         Ok(ended)
+    }
+
+    /// Everything needed to continue these episodes exactly (see [`VecEnvState`]).
+    pub fn snapshot(&self) -> VecEnvState {
+        VecEnvState {
+            id: self.id.clone(),
+            envs: self.instances.iter().map(|i| i.env.episode_state()).collect(),
+            obs: self.obs.clone(),
+            ep_returns: self.instances.iter().map(|i| i.ep_return).collect(),
+            ep_lengths: self.instances.iter().map(|i| i.ep_length).collect(),
+            episodes: self.episodes,
+        }
+    }
+
+    /// Continue from a [`VecEnv::snapshot`] of a `VecEnv` with the same id, kwargs and number of
+    /// instances. The step outputs (rewards, flags, final observations) start cleared, as after
+    /// a reset.
+    pub fn restore(&mut self, s: &VecEnvState) -> Result<(), EnvError> {
+        let k = self.instances.len();
+        let bad = |msg: String| EnvError::Kwarg { env: self.id.clone(), key: "snapshot".into(), msg };
+        if s.id != self.id || s.envs.len() != k || s.obs.len() != k * self.obs_dim {
+            return Err(bad(format!(
+                "snapshot of {} x {} (obs {}) does not fit {} x {} (obs {})",
+                s.envs.len(),
+                s.id,
+                s.obs.len(),
+                k,
+                self.id,
+                k * self.obs_dim
+            )));
+        }
+        if s.ep_returns.len() != k || s.ep_lengths.len() != k {
+            return Err(bad(format!(
+                "snapshot has {} returns and {} lengths for {k} envs",
+                s.ep_returns.len(),
+                s.ep_lengths.len()
+            )));
+        }
+        for (i, inst) in self.instances.iter_mut().enumerate() {
+            inst.env.restore_episode_state(&s.envs[i])?;
+            inst.ep_return = s.ep_returns[i];
+            inst.ep_length = s.ep_lengths[i];
+        }
+        self.obs.copy_from_slice(&s.obs);
+        self.final_obs.copy_from_slice(&s.obs);
+        self.rewards.fill(0.0);
+        self.terminated.fill(false);
+        self.truncated.fill(false);
+        self.infos.iter_mut().for_each(|i| *i = Info::default());
+        self.final_returns.fill(0.0);
+        self.final_lengths.fill(0);
+        self.episodes = s.episodes;
+        self.was_reset = true;
+        Ok(())
     }
 
     /// The env id of every instance.

@@ -200,3 +200,52 @@ fn construction_errors() {
     let same = vec![make(ID, &kw).unwrap(), make(ID, &kw).unwrap()];
     assert_eq!(VecEnv::from_envs(same, Some(pool(1))).unwrap().obs_dim(), 12);
 }
+
+/// A snapshot taken mid-episode, written to JSON and restored into a fresh `VecEnv`, continues
+/// bit for bit: the same observations, rewards, flags and autoresets as the uninterrupted run
+/// (reset noise included, since the generators' positions are part of the snapshot).
+#[test]
+fn snapshot_restore_continues_exactly() {
+    for id in
+        ["Hopper-v4", "Swimmer-v5", "HalfCheetah-v4", "Walker2d-v5", "Ant-v5", "Humanoid-v4", "InvertedPendulum-v4"]
+    {
+        let k = 3;
+        let mut v = VecEnv::new(id, &Default::default(), k).unwrap();
+        v.reset(Some(11));
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let a = v.action_dim() * k;
+        // InvertedPendulum falls within a few dozen steps: its autoresets happen on both sides.
+        for _ in 0..60 {
+            v.step(&actions(&mut rng, a)).unwrap();
+        }
+        let json = serde_json::to_string(&v.snapshot()).unwrap();
+        let later: Vec<Vec<f64>> = (0..80).map(|_| actions(&mut rng, a)).collect();
+        let expected: Vec<Snapshot> = later
+            .iter()
+            .map(|act| {
+                v.step(act).unwrap();
+                snapshot(&v)
+            })
+            .collect();
+        let mut w = VecEnv::new(id, &Default::default(), k).unwrap();
+        w.restore(&serde_json::from_str(&json).unwrap()).unwrap();
+        for (t, act) in later.iter().enumerate() {
+            w.step(act).unwrap();
+            let got = snapshot(&w);
+            if got != expected[t] {
+                let i = got.obs.iter().zip(&expected[t].obs).position(|(a, b)| a != b);
+                panic!(
+                    "{id}: step {t} after the restore differs (first obs entry {i:?} of {}; rewards {:?} vs {:?})",
+                    got.obs.len(),
+                    got.rewards,
+                    expected[t].rewards
+                );
+            }
+        }
+        assert_eq!(w.episodes(), v.episodes(), "{id}");
+        // A snapshot of another env does not fit.
+        let mut other =
+            VecEnv::new(if id == "Hopper-v4" { "Swimmer-v4" } else { "Hopper-v4" }, &Default::default(), k).unwrap();
+        assert!(other.restore(&serde_json::from_str(&json).unwrap()).is_err(), "{id}");
+    }
+}

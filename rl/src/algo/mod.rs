@@ -5,6 +5,7 @@
 pub mod otr;
 pub mod sac;
 
+use crate::checkpoint::{Checkpointed, TensorStore};
 use crate::nn::{Activation, Adam, AdamConfig, GradMode, Mlp, MlpWorkspace};
 use rand::Rng;
 
@@ -99,6 +100,25 @@ fn regress_one(
     let (p, g) = q.params_and_grads_mut();
     opt.step(p, g);
     loss
+}
+
+impl Checkpointed for TwinQ {
+    fn save(&self, prefix: &str, store: &mut TensorStore) {
+        for i in 0..2 {
+            self.q[i].save(&format!("{prefix}{i}"), store);
+            self.target[i].save(&format!("{prefix}{i}.target"), store);
+            self.opt[i].save(&format!("{prefix}{i}.adam"), store);
+        }
+    }
+
+    fn load(&mut self, prefix: &str, store: &TensorStore) -> anyhow::Result<()> {
+        for i in 0..2 {
+            self.q[i].load(&format!("{prefix}{i}"), store)?;
+            self.target[i].load(&format!("{prefix}{i}.target"), store)?;
+            self.opt[i].load(&format!("{prefix}{i}.adam"), store)?;
+        }
+        Ok(())
+    }
 }
 
 /// What an update reports (written to metrics.csv).

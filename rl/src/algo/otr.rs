@@ -15,6 +15,7 @@
 
 use super::{TwinQ, UpdateStats};
 use crate::buffer::Batch;
+use crate::checkpoint::{Checkpointed, TensorStore};
 use crate::nn::{eval_split, MlpWorkspace, QEvalWorkspace};
 use crate::policy::{LogStd, PolicyWorkspace, SquashedGaussian};
 use rand::Rng;
@@ -223,5 +224,25 @@ impl Otr {
         self.policy.apply_gradients();
         let _ = self.obs_dim;
         UpdateStats { q_loss, pi_loss, scale: c, mean_log_std, mean_q }
+    }
+}
+
+impl Checkpointed for Otr {
+    fn save(&self, prefix: &str, store: &mut TensorStore) {
+        self.policy.save(&format!("{prefix}policy"), store);
+        self.critics.save(&format!("{prefix}critic"), store);
+        let window: Vec<f32> = self.c_window.iter().copied().collect();
+        store.put(format!("{prefix}c_window"), &window);
+    }
+
+    fn load(&mut self, prefix: &str, store: &TensorStore) -> anyhow::Result<()> {
+        self.policy.load(&format!("{prefix}policy"), store)?;
+        self.critics.load(&format!("{prefix}critic"), store)?;
+        let window = store.get_any(&format!("{prefix}c_window"))?;
+        if window.len() > self.cfg.window.max(1) {
+            anyhow::bail!("checkpoint C window holds {} estimates, the window is {}", window.len(), self.cfg.window);
+        }
+        self.c_window = window.iter().copied().collect();
+        Ok(())
     }
 }

@@ -9,6 +9,7 @@
 
 use super::{TwinQ, UpdateStats};
 use crate::buffer::Batch;
+use crate::checkpoint::{Checkpointed, TensorStore};
 use crate::nn::{Adam, AdamConfig, MlpWorkspace};
 use crate::policy::{log1m_tanh2, LogStd, PolicyWorkspace, SquashedGaussian};
 use rand::Rng;
@@ -170,5 +171,21 @@ impl Sac {
         self.policy.apply_gradients();
         self.critics.polyak(self.cfg.polyak);
         UpdateStats { q_loss, pi_loss, scale: alpha, mean_log_std, mean_q }
+    }
+}
+
+impl Checkpointed for Sac {
+    fn save(&self, prefix: &str, store: &mut TensorStore) {
+        self.policy.save(&format!("{prefix}policy"), store);
+        self.critics.save(&format!("{prefix}critic"), store);
+        store.put(format!("{prefix}log_alpha"), &[self.log_alpha]);
+        self.alpha_opt.save(&format!("{prefix}log_alpha.adam"), store);
+    }
+
+    fn load(&mut self, prefix: &str, store: &TensorStore) -> anyhow::Result<()> {
+        self.policy.load(&format!("{prefix}policy"), store)?;
+        self.critics.load(&format!("{prefix}critic"), store)?;
+        self.log_alpha = store.get(&format!("{prefix}log_alpha"), 1)?[0];
+        self.alpha_opt.load(&format!("{prefix}log_alpha.adam"), store)
     }
 }

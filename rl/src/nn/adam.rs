@@ -58,6 +58,14 @@ impl Adam {
         self.step
     }
 
+    /// Continue from saved moments and step count (a checkpoint). Panics on a length mismatch.
+    pub fn set_state(&mut self, m: &[f32], v: &[f32], step: u64) {
+        assert_eq!((m.len(), v.len()), (self.m.len(), self.v.len()), "Adam state of another size");
+        self.m.copy_from_slice(m);
+        self.v.copy_from_slice(v);
+        self.step = step;
+    }
+
     /// First and second moment estimates (`exp_avg`, `exp_avg_sq`).
     pub fn moments(&self) -> (&[f32], &[f32]) {
         (&self.m, &self.v)

@@ -1,0 +1,81 @@
+//! `rl train --resume DIR`: a run stopped at a checkpoint and resumed takes the same next steps
+//! as the run that was never stopped (same policy file bit for bit, same metrics rows but for the
+//! clock), for both algorithms and with two vectorised envs mid-episode at the checkpoint.
+
+use std::path::Path;
+use std::process::Command;
+
+fn rl(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_rl")).args(args).output().expect("rl runs")
+}
+
+fn ok(args: &[&str]) {
+    let out = rl(args);
+    assert!(out.status.success(), "rl {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// metrics.csv rows (printed to 4-6 decimals) without the wall-clock and fps columns.
+fn rows(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let skip: Vec<usize> =
+        header.iter().enumerate().filter(|(_, h)| ["wall_s", "fps"].contains(h)).map(|(i, _)| i).collect();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',').enumerate().filter(|(i, _)| !skip.contains(i)).map(|(_, v)| v).collect::<Vec<_>>().join(",")
+        })
+        .collect()
+}
+
+fn check(algo: &str) {
+    let tmp = std::env::temp_dir().join(format!("rl-resume-{algo}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    // Small networks and batches: this checks the mechanics, not learning.
+    let cfg = tmp.join("cfg.toml");
+    std::fs::write(
+        &cfg,
+        "env = \"InvertedPendulum-v4\"\nseed = 3\nenvs = 2\nstart_steps = 500\nupdate_after = 500\neval_every = 400\n\
+         eval_episodes = 2\n[otr]\nbatch_size = 32\nn_action_samples = 8\nhidden = [32, 32]\n\
+         [sac]\nbatch_size = 32\nhidden = [32, 32]\n",
+    )
+    .unwrap();
+    let (whole, split) = (tmp.join("whole"), tmp.join("split"));
+    let c = cfg.to_str().unwrap();
+    ok(&["train", "--config", c, "--algo", algo, "--steps", "1600", "--out", whole.to_str().unwrap(), "--quiet"]);
+    ok(&["train", "--config", c, "--algo", algo, "--steps", "800", "--out", split.to_str().unwrap(), "--quiet"]);
+    assert!(split.join("checkpoint/learner.safetensors").is_file() && split.join("checkpoint/buffer.bin").is_file());
+    ok(&["train", "--resume", split.to_str().unwrap(), "--steps", "1600", "--quiet"]);
+    assert_eq!(rows(&split), rows(&whole), "{algo}: metrics after the resume differ");
+    // The same weights bit for bit (the files' metadata maps are written in hash order).
+    let load = |d: &Path| rl::export::ExportedPolicy::load(&d.join("policy.safetensors")).unwrap();
+    let (a, b) = (load(&whole), load(&split));
+    assert!(a.layers == b.layers, "{algo}: the resumed run's policy differs from the uninterrupted run's");
+    assert_eq!((a.low, a.high), (b.low, b.high));
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn otr_resume_takes_the_same_next_steps() {
+    check("otr");
+}
+
+#[test]
+fn sac_resume_takes_the_same_next_steps() {
+    check("sac");
+}
+
+#[test]
+fn resume_refuses_bad_input() {
+    let tmp = std::env::temp_dir().join(format!("rl-resume-bad-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    let out = rl(&["train", "--resume", tmp.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("config.toml"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = rl(&["train", "--resume", tmp.to_str().unwrap(), "--seed", "4"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--seed cannot be combined with --resume"));
+    let _ = std::fs::remove_dir_all(&tmp);
+}
