@@ -117,6 +117,36 @@ fn layer(c: &mut Criterion) {
     group.finish();
 }
 
+/// The trust-region update's hot path: a 256x256 Q network on 256 states x 50 actions (Hopper:
+/// 11 + 3 inputs), as the layer-by-layer cached forward (`Mlp::forward_split`) against the
+/// chunked forward-only evaluation the update uses (`rl::nn::eval_split`), side by side.
+fn q_eval(c: &mut Criterion) {
+    use rl::nn::{eval_split, Mlp, MlpWorkspace, QEvalWorkspace};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+    let mlp = Mlp::new(&[14, WIDTH, WIDTH, 1], Activation::Relu, Activation::Identity, &mut rng);
+    let (b, n) = (256, 50);
+    let (states, actions) = (random(b * 11, &mut rng), random(b * n * 3, &mut rng));
+    let mut out = vec![0.0; b * n];
+    let mut group = c.benchmark_group("q_12800_rows");
+    group
+        .throughput(Throughput::Elements(FLOPS))
+        .sample_size(15)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
+    for threads in [1, 2] {
+        let pool = pool(threads);
+        let mut ws = MlpWorkspace::new_split(&mlp, b * n, b).with_gemm(GemmConfig::with_threads(threads));
+        let mut qws = QEvalWorkspace::new(&mlp, b, n, threads);
+        group.bench_function(BenchmarkId::new("forward_split", format!("{threads}t")), |bch| {
+            pool.install(|| bch.iter(|| mlp.forward_split(&mut ws, &states, &actions, n)[0]))
+        });
+        group.bench_function(BenchmarkId::new("eval_split", format!("{threads}t")), |bch| {
+            pool.install(|| bch.iter(|| eval_split(&mlp, &mut qws, &states, &actions, n, &mut out)))
+        });
+    }
+    group.finish();
+}
+
 /// Best-of-15 GFLOP/s per backend and thread count, interleaving the products.
 fn summary() {
     for threads in [1, 2] {
@@ -126,7 +156,7 @@ fn summary() {
     }
 }
 
-criterion_group!(benches, products, layer);
+criterion_group!(benches, products, layer, q_eval);
 
 fn main() {
     benches();

@@ -19,7 +19,7 @@ use super::activation::Activation;
 use super::gemm::{sgemm, GemmConfig, MatMut, MatRef};
 use super::Mlp;
 
-/// Rows per chunk aimed at: two `[CHUNK_ROWS, 256]` f32 buffers are 2 MiB, about one core's L2 (512 and 6,400 rows measured slower: `cargo run --release -p rl --example qeval_time`).
+/// Rows per chunk aimed at: two `[CHUNK_ROWS, 256]` f32 buffers are 2 MiB, about one core's L2 (512 and 6,400 rows measured slower; `cargo bench --bench nn -- q_12800` compares this with the cached forward).
 pub const CHUNK_ROWS: usize = 1024;
 
 /// Buffers of [`eval_split`] for up to `max_states` states, reused by every call.
