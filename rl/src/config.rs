@@ -2,7 +2,7 @@
 //! per algorithm with its hyperparameters. The embedded default (`default.toml`) is the main
 //! job's; `--config FILE.toml` overrides it key by key, and command-line flags override both.
 
-use crate::algo::{otr::OtrConfig, sac::SacConfig};
+use crate::algo::{ddpg::DdpgConfig, otr::OtrConfig, ppo::PpoConfig, sac::SacConfig, td3::Td3Config, trpo::TrpoConfig};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
@@ -43,6 +43,48 @@ pub struct TrainConfig {
     pub otr: OtrConfig,
     #[serde(default)]
     pub sac: SacConfig,
+    #[serde(default)]
+    pub td3: Td3Config,
+    #[serde(default)]
+    pub ddpg: DdpgConfig,
+    #[serde(default)]
+    pub ppo: PpoConfig,
+    #[serde(default)]
+    pub trpo: TrpoConfig,
+}
+
+/// Every algorithm `--algo` takes: off-policy (a replay buffer, one gradient step per env step)
+/// and on-policy (epochs of `steps_per_epoch` fresh env steps).
+pub const ALGOS: [&str; 6] = ["otr", "sac", "td3", "ddpg", "ppo", "trpo"];
+
+/// Whether `algo` learns from epochs of fresh rollouts rather than a replay buffer.
+pub fn is_on_policy(algo: &str) -> bool {
+    matches!(algo, "ppo" | "trpo")
+}
+
+/// The text of `rl train --help` after the flags: every hyperparameter key per algorithm with
+/// its default, from the embedded default configuration.
+pub fn hyperparameter_help() -> String {
+    let base: toml::Value = toml::from_str(DEFAULT_TOML).expect("the embedded default configuration parses");
+    let mut out = String::from(
+        "Hyperparameters (config keys with their defaults; set them in --config FILE.toml or with --set ALGO.KEY=VALUE):\n",
+    );
+    let t = base.as_table().expect("a table");
+    out.push_str("\n  run:");
+    for (k, v) in t.iter().filter(|(_, v)| !v.is_table()) {
+        out.push_str(&format!(" {k}={v}"));
+    }
+    out.push('\n');
+    for algo in ALGOS {
+        if let Some(toml::Value::Table(section)) = t.get(algo) {
+            out.push_str(&format!("\n  {algo}:"));
+            for (k, v) in section {
+                out.push_str(&format!(" {k}={v}"));
+            }
+            out.push('\n');
+        }
+    }
+    out
 }
 
 impl TrainConfig {
@@ -67,8 +109,8 @@ impl TrainConfig {
     }
 
     pub fn validate(&self) -> Result<()> {
-        if !["otr", "sac"].contains(&self.algo.as_str()) {
-            bail!("algo '{}' is not one of: otr, sac", self.algo);
+        if !ALGOS.contains(&self.algo.as_str()) {
+            bail!("algo '{}' is not one of: {}", self.algo, ALGOS.join(", "));
         }
         if self.envs == 0 || self.steps == 0 || self.eval_episodes == 0 {
             bail!("steps, envs and eval_episodes must be positive");
@@ -77,11 +119,44 @@ impl TrainConfig {
             bail!("buffer_size must be at least envs");
         }
         self.otr.validate().map_err(anyhow::Error::msg)?;
-        let batch = if self.algo == "otr" { self.otr.batch_size } else { self.sac.batch_size };
+        let batch = match self.algo.as_str() {
+            "otr" => self.otr.batch_size,
+            "sac" => self.sac.batch_size,
+            "td3" => self.td3.batch_size,
+            "ddpg" => self.ddpg.batch_size,
+            "ppo" => self.ppo.steps_per_epoch,
+            _ => self.trpo.steps_per_epoch,
+        };
         if batch == 0 {
-            bail!("batch_size must be positive");
+            bail!("{}: batch_size / steps_per_epoch must be positive", self.algo);
+        }
+        if self.algo == "td3" && self.td3.policy_delay == 0 {
+            bail!("td3.policy_delay must be positive");
         }
         Ok(())
+    }
+
+    /// Lay `SECTION.KEY=VALUE` settings (`--set`) over this configuration; VALUE is a TOML
+    /// value (`0.2`, `[64, 64]`, `"q1"`, `true`), a bare word is taken as a string.
+    pub fn with_settings(&self, settings: &[String]) -> Result<Self> {
+        let mut base: toml::Value = toml::Value::try_from(self)?;
+        for s in settings {
+            let (key, value) = s.split_once('=').with_context(|| format!("--set {s:?}: expected KEY=VALUE"))?;
+            let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+                Ok(mut t) => t.remove("v").expect("parsed"),
+                Err(_) => toml::Value::String(value.to_string()),
+            };
+            let mut over = value;
+            for part in key.trim().rsplit('.') {
+                let mut t = toml::Table::new();
+                t.insert(part.to_string(), over);
+                over = toml::Value::Table(t);
+            }
+            merge(&mut base, over);
+        }
+        let cfg: TrainConfig = base.try_into().with_context(|| format!("--set {}", settings.join(" ")))?;
+        cfg.validate()?;
+        Ok(cfg)
     }
 
     pub fn to_toml(&self) -> String {
@@ -129,5 +204,22 @@ mod tests {
         assert!(TrainConfig::from_toml_over_default("stepz = 5").is_err());
         assert!(TrainConfig::from_toml_over_default("[otr]\nlog_std = \"wide\"").is_err());
         assert!(TrainConfig::from_toml_over_default("algo = \"ppo2\"").is_err());
+    }
+
+    #[test]
+    fn settings_and_baseline_defaults() {
+        let c = TrainConfig::default_config();
+        assert_eq!((c.td3.policy_delay, c.td3.target_noise, c.td3.noise_clip, c.td3.batch_size), (2, 0.2, 0.5, 100));
+        assert_eq!((c.ppo.clip_ratio, c.ppo.lam, c.ppo.steps_per_epoch, c.ppo.train_pi_iters), (0.2, 0.97, 4000, 80));
+        assert_eq!((c.trpo.delta, c.trpo.cg_iters, c.trpo.damping_coeff, c.trpo.backtrack_coeff), (0.01, 10, 0.1, 0.8));
+        let s = c.with_settings(&["td3.policy_delay=3".into(), "otr.advantage_q=q1".into(), "steps=7".into()]).unwrap();
+        assert_eq!((s.td3.policy_delay, s.otr.advantage_q.as_str(), s.steps), (3, "q1", 7));
+        assert!(c.with_settings(&["td3.polcy_delay=3".into()]).is_err(), "unknown keys are errors");
+        assert!(c.with_settings(&["steps".into()]).is_err());
+        let help = hyperparameter_help();
+        for algo in ALGOS {
+            assert!(help.contains(&format!("  {algo}:")), "{algo} missing from the help");
+        }
+        assert!(help.contains("policy_delay=2") && help.contains("clip_ratio=0.2"));
     }
 }

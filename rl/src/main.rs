@@ -36,7 +36,7 @@ enum Cmd {
     },
     /// Replay a MuJoCo trace (mujoco-trace/1) through our env.
     Replay(replay::ReplayArgs),
-    /// Train a policy (the paper's `otr` or `sac`); writes DIR/metrics.csv, DIR/policy.safetensors, DIR/best.safetensors.
+    /// Train a policy (the paper's `otr`, or a baseline: sac, td3, ddpg, ppo, trpo); writes DIR/metrics.csv, DIR/policy.safetensors, DIR/best.safetensors.
     Train(TrainArgs),
     /// Evaluate a run's policy or any policy file in the export format.
     Eval(EvalArgs),
@@ -64,6 +64,7 @@ fn main() {
             print_config: false,
             quiet: false,
             resume: None,
+            set: Vec::new(),
         }),
         Some(Cmd::Envs { json }) => envs(json),
         Some(Cmd::Describe { env, kwargs, json }) => describe::run(&env, &kwargs, json),
@@ -79,11 +80,12 @@ fn main() {
 }
 
 #[derive(clap::Args)]
+#[command(after_long_help = rl::config::hyperparameter_help())]
 struct TrainArgs {
     /// Env id (default from the configuration: Hopper-v4).
     #[arg(long)]
     env: Option<String>,
-    /// otr | sac
+    /// otr | sac | td3 | ddpg | ppo | trpo
     #[arg(long)]
     algo: Option<String>,
     /// Total env steps.
@@ -115,6 +117,10 @@ struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Set one hyperparameter, SECTION.KEY=VALUE (e.g. `td3.policy_delay=3`, `otr.advantage_q=q1`,
+    /// `eval_every=5000`); repeatable, applied after --config and before the other flags.
+    #[arg(long, value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// Continue the run in this directory from its last checkpoint (with its own config.toml;
     /// only --steps, to change the total, and --quiet may be given with it).
     #[arg(long, value_name = "DIR")]
@@ -144,6 +150,9 @@ fn train_config(a: &TrainArgs) -> Result<rl::config::TrainConfig> {
         Some(p) => rl::config::TrainConfig::from_file(p)?,
         None => rl::config::TrainConfig::default_config(),
     };
+    if !a.set.is_empty() {
+        cfg = cfg.with_settings(&a.set)?;
+    }
     if let Some(v) = &a.env {
         cfg.env = v.clone();
     }
@@ -186,6 +195,7 @@ fn train(a: TrainArgs) -> Result<()> {
             ("--update-after", a.update_after.is_some()),
             ("--eval-every", a.eval_every.is_some()),
             ("--print-config", a.print_config),
+            ("--set", !a.set.is_empty()),
         ];
         if let Some((flag, _)) = others.iter().find(|(_, given)| *given) {
             anyhow::bail!("{flag} cannot be combined with --resume: the run continues with its own config.toml");

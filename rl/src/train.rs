@@ -42,11 +42,12 @@ impl Learner {
                 o.set_threads(threads);
                 Learner::Otr(Box::new(o))
             }
-            _ => {
+            "sac" => {
                 let mut s = Sac::new(cfg.sac.clone(), obs_dim, low, high, rng);
                 s.set_threads(threads);
                 Learner::Sac(Box::new(s))
             }
+            other => anyhow::bail!("{other} is not an off-policy algorithm of this build"),
         })
     }
     pub fn policy(&self) -> &SquashedGaussian {
@@ -125,7 +126,8 @@ pub struct RunSummary {
     pub dropped_unstable: usize,
 }
 
-const CSV_HEADER: &str =
+/// The columns of `metrics.csv` (one row per evaluation).
+pub const CSV_HEADER: &str =
     "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,train_return,bytes_per_transition";
 
 /// Format tag of `checkpoint/state.json`.

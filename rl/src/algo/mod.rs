@@ -2,8 +2,12 @@
 //! ([`TwinQ`]), the squashed Gaussian policy ([`crate::policy`]) and the replay buffer's batches.
 //! One algorithm per file: [`otr`] (the paper's off-policy trust region) and [`sac`].
 
+pub mod ddpg;
 pub mod otr;
+pub mod ppo;
 pub mod sac;
+pub mod td3;
+pub mod trpo;
 
 use crate::checkpoint::{Checkpointed, TensorStore};
 use crate::nn::{Activation, Adam, AdamConfig, GradMode, Mlp, MlpWorkspace};
