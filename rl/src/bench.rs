@@ -36,7 +36,8 @@ pub enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
-    /// Gradient steps per second of an algorithm, one env step per update included.
+    /// Gradient steps per second of an off-policy algorithm, one env step per update included;
+    /// for ppo and trpo, policy updates (whole epochs: rollout plus update) per second.
     Update {
         #[arg(long, default_value = "otr")]
         algo: String,
@@ -45,6 +46,9 @@ pub enum BenchCmd {
         /// Timed updates (after 10 warm-up updates).
         #[arg(long, default_value_t = 50)]
         updates: usize,
+        /// Timed epochs of an on-policy algorithm, ppo or trpo (after one warm-up epoch).
+        #[arg(long, default_value_t = 3)]
+        epochs: usize,
         /// A training configuration (TOML over the default) whose hyperparameters to use.
         #[arg(long)]
         config: Option<String>,
@@ -66,7 +70,10 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
             }
             Ok(())
         }
-        BenchCmd::Update { algo, env, updates, config, json } => update(&algo, &env, updates, config.as_deref(), json),
+        BenchCmd::Update { algo, env, epochs, config, json, .. } if rl::config::is_on_policy(&algo) => {
+            update_on_policy(&algo, &env, epochs, config.as_deref(), json)
+        }
+        BenchCmd::Update { algo, env, updates, config, json, .. } => update(&algo, &env, updates, config.as_deref(), json),
     }
 }
 
@@ -107,7 +114,7 @@ fn update(algo: &str, env_id: &str, updates: usize, config: Option<&str>, as_jso
         for (o, &x) in o32.iter_mut().zip(obs.iter()) {
             *o = x as f32;
         }
-        learner.policy().act_sample(&mut pw, &o32, rng, &mut a32);
+        learner.explore(&mut pw, &o32, rng, &mut a32);
         let a: Vec<f64> = a32.iter().map(|&x| x as f64).collect();
         let s = env.step(&a)?;
         *obs = if s.terminated || s.truncated { env.reset(None).0 } else { s.obs };
@@ -136,6 +143,45 @@ fn update(algo: &str, env_id: &str, updates: usize, config: Option<&str>, as_jso
         );
     } else {
         println!("{algo} on {env_id}: {ups:.1} updates/s (one env step each)");
+    }
+    Ok(())
+}
+
+/// Whole epochs of an on-policy algorithm as in `rl train` (the configuration's envs, seed and
+/// hyperparameters: steps_per_epoch env steps from the policy, then the policy update and the
+/// value iterations), timed after one warm-up epoch. `updates_per_s` is epochs (policy updates)
+/// per second; `env_steps_per_s` is epochs times steps_per_epoch per second.
+fn update_on_policy(algo: &str, env_id: &str, epochs: usize, config: Option<&str>, as_json: bool) -> Result<()> {
+    let mut cfg = match config {
+        Some(p) => rl::config::TrainConfig::from_file(p)?,
+        None => rl::config::TrainConfig::default_config(),
+    };
+    cfg.env = env_id.to_string();
+    cfg.algo = algo.to_string();
+    if epochs == 0 {
+        bail!("--epochs must be positive");
+    }
+    let mut core = rl::onpolicy::OnPolicyCore::new(&cfg)?;
+    let per_epoch = core.steps_per_epoch();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(rl::train::learner_threads(&cfg)).build()?;
+    let secs = pool.install(|| -> Result<f64> {
+        core.epoch(&stop, &mut |_| {})?;
+        let t0 = std::time::Instant::now();
+        for _ in 0..epochs {
+            core.epoch(&stop, &mut |_| {})?;
+        }
+        Ok(t0.elapsed().as_secs_f64())
+    })?;
+    let ups = epochs as f64 / secs;
+    let sps = (epochs * per_epoch) as f64 / secs;
+    if as_json {
+        println!(
+            "{}",
+            json!({"algo": algo, "env": env_id, "updates_per_s": ups, "env_steps_per_s": sps, "epochs": epochs, "steps_per_epoch": per_epoch, "seconds": secs})
+        );
+    } else {
+        println!("{algo} on {env_id}: {ups:.3} epochs/s of {per_epoch} env steps, {sps:.0} env steps/s");
     }
     Ok(())
 }

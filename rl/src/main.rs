@@ -183,6 +183,35 @@ fn train_config(a: &TrainArgs) -> Result<rl::config::TrainConfig> {
 }
 
 fn train(a: TrainArgs) -> Result<()> {
+    /// The off-policy trainer or the on-policy one (`is_on_policy(algo)`: ppo, trpo).
+    enum AnyTrainer {
+        Off(rl::train::Trainer),
+        On(rl::onpolicy::OnPolicyTrainer),
+    }
+    impl AnyTrainer {
+        fn config(&self) -> &rl::config::TrainConfig {
+            match self {
+                AnyTrainer::Off(t) => t.config(),
+                AnyTrainer::On(t) => t.config(),
+            }
+        }
+        fn step(&self) -> usize {
+            match self {
+                AnyTrainer::Off(t) => t.step(),
+                AnyTrainer::On(t) => t.step(),
+            }
+        }
+        fn run(
+            &mut self,
+            opts: &rl::train::RunOptions,
+            stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+        ) -> Result<rl::train::RunSummary> {
+            match self {
+                AnyTrainer::Off(t) => t.run(opts, stop),
+                AnyTrainer::On(t) => t.run(opts, stop),
+            }
+        }
+    }
     let mut trainer = if let Some(dir) = &a.resume {
         let others = [
             ("--env", a.env.is_some()),
@@ -200,7 +229,13 @@ fn train(a: TrainArgs) -> Result<()> {
         if let Some((flag, _)) = others.iter().find(|(_, given)| *given) {
             anyhow::bail!("{flag} cannot be combined with --resume: the run continues with its own config.toml");
         }
-        let t = rl::train::Trainer::resume(dir, a.steps)?;
+        let cfg_file = dir.join("config.toml").display().to_string();
+        let on_policy = rl::config::TrainConfig::from_file(&cfg_file).is_ok_and(|c| rl::config::is_on_policy(&c.algo));
+        let t = if on_policy {
+            AnyTrainer::On(rl::onpolicy::OnPolicyTrainer::resume(dir, a.steps)?)
+        } else {
+            AnyTrainer::Off(rl::train::Trainer::resume(dir, a.steps)?)
+        };
         let cfg = t.config();
         println!(
             "rl train: resuming {} on {} at step {} of {} (seed {}), in {}/",
@@ -227,7 +262,11 @@ fn train(a: TrainArgs) -> Result<()> {
             cfg.seed,
             out.display()
         );
-        rl::train::Trainer::new(&cfg, &out)?
+        if rl::config::is_on_policy(&cfg.algo) {
+            AnyTrainer::On(rl::onpolicy::OnPolicyTrainer::new(&cfg, &out)?)
+        } else {
+            AnyTrainer::Off(rl::train::Trainer::new(&cfg, &out)?)
+        }
     };
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let s2 = stop.clone();

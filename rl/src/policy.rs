@@ -22,6 +22,9 @@ pub enum LogStd {
     StateDependent,
     /// One learned vector, initialised at `init`.
     StateIndependent { init: f32 },
+    /// No spread: the deterministic tanh policy of DDPG and TD3, which is this family's squashed
+    /// mean (the network has only the mean head; `log_sigma` reads as LOG_STD_MIN and is ignored).
+    Deterministic,
 }
 
 /// log(1 - tanh(u)^2), computed stably as 2 (log 2 - u - softplus(-2u)).
@@ -85,7 +88,7 @@ impl SquashedGaussian {
         let act_dim = low.len();
         let heads = match log_std {
             LogStd::StateDependent => 2 * act_dim,
-            LogStd::StateIndependent { .. } => act_dim,
+            LogStd::StateIndependent { .. } | LogStd::Deterministic => act_dim,
         };
         let mut sizes = vec![obs_dim];
         sizes.extend_from_slice(hidden);
@@ -93,7 +96,7 @@ impl SquashedGaussian {
         let net = Mlp::new(&sizes, Activation::Relu, Activation::Identity, rng);
         let init = match log_std {
             LogStd::StateIndependent { init } => init,
-            LogStd::StateDependent => 0.0,
+            LogStd::StateDependent | LogStd::Deterministic => 0.0,
         };
         let n = net.n_params();
         SquashedGaussian {
@@ -141,6 +144,11 @@ impl SquashedGaussian {
                         pw.mu[k] = out[r * a + i];
                         pw.log_sigma[k] = self.log_std[i];
                         pw.inside[k] = true;
+                    }
+                    LogStd::Deterministic => {
+                        pw.mu[k] = out[r * a + i];
+                        pw.log_sigma[k] = LOG_STD_MIN;
+                        pw.inside[k] = false;
                     }
                 }
             }
@@ -263,6 +271,7 @@ impl SquashedGaussian {
                         pw.d_out[r * heads + i] = pw.d_mu[k];
                         self.log_std_grad[i] += pw.d_log_sigma[k];
                     }
+                    LogStd::Deterministic => pw.d_out[r * heads + i] = pw.d_mu[k],
                 }
             }
         }

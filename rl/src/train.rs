@@ -2,7 +2,7 @@
 //! gradient steps, periodic deterministic evaluation on separate envs, `metrics.csv`, the policy
 //! export (`policy.safetensors`, `best.safetensors`), checkpoints and Ctrl-C handling.
 
-use crate::algo::{otr::Otr, sac::Sac, UpdateStats};
+use crate::algo::{ddpg::Ddpg, otr::Otr, sac::Sac, td3::Td3, UpdateStats};
 use crate::buffer::{Batch, ReplayBuffer};
 use crate::checkpoint::{Checkpointed, TensorStore};
 use crate::config::TrainConfig;
@@ -31,6 +31,8 @@ pub fn learner_threads(cfg: &TrainConfig) -> usize {
 pub enum Learner {
     Otr(Box<Otr>),
     Sac(Box<Sac>),
+    Td3(Box<Td3>),
+    Ddpg(Box<Ddpg>),
 }
 
 impl Learner {
@@ -47,25 +49,44 @@ impl Learner {
                 s.set_threads(threads);
                 Learner::Sac(Box::new(s))
             }
-            other => anyhow::bail!("{other} is not an off-policy algorithm of this build"),
+            "td3" => Learner::Td3(Box::new(Td3::new(cfg.td3.clone(), obs_dim, low, high, rng))),
+            "ddpg" => Learner::Ddpg(Box::new(Ddpg::new(cfg.ddpg.clone(), obs_dim, low, high, rng))),
+            other => anyhow::bail!("{other} is not an off-policy algorithm"),
         })
     }
+    /// The policy that is evaluated and exported (its deterministic action is the squashed mean).
     pub fn policy(&self) -> &SquashedGaussian {
         match self {
             Learner::Otr(o) => &o.policy,
             Learner::Sac(s) => &s.policy,
+            Learner::Td3(t) => &t.actor,
+            Learner::Ddpg(d) => &d.actor,
         }
     }
     pub fn batch_size(&self) -> usize {
         match self {
             Learner::Otr(o) => o.cfg.batch_size,
             Learner::Sac(s) => s.cfg.batch_size,
+            Learner::Td3(t) => t.cfg.batch_size,
+            Learner::Ddpg(d) => d.cfg.batch_size,
+        }
+    }
+    /// Actions that explore: a sample of the stochastic policy (otr, sac) or the deterministic
+    /// action plus Gaussian noise, clipped (td3, ddpg).
+    pub fn explore(&self, pw: &mut PolicyWorkspace, obs: &[f32], rng: &mut impl Rng, out: &mut [f32]) {
+        match self {
+            Learner::Otr(o) => o.policy.act_sample(pw, obs, rng, out),
+            Learner::Sac(s) => s.policy.act_sample(pw, obs, rng, out),
+            Learner::Td3(t) => t.explore(pw, obs, rng, out),
+            Learner::Ddpg(d) => d.explore(pw, obs, rng, out),
         }
     }
     pub fn update(&mut self, batch: &Batch, rng: &mut impl Rng) -> UpdateStats {
         match self {
             Learner::Otr(o) => o.update(batch, rng),
             Learner::Sac(s) => s.update(batch, rng),
+            Learner::Td3(t) => t.update(batch, rng),
+            Learner::Ddpg(d) => d.update(batch, rng),
         }
     }
 }
@@ -151,8 +172,9 @@ pub struct RunState {
     pub next_ckpt: usize,
     /// Wall seconds spent before this checkpoint (metrics.csv's clock continues from it).
     pub wall_s: f64,
-    /// The last update's statistics: q_loss, pi_loss, scale, mean_log_std, mean_q.
-    pub stats: [f32; 5],
+    /// The last update's statistics: q_loss, pi_loss, scale, mean_log_std, mean_q (null: NaN,
+    /// e.g. td3's actor loss between delayed updates).
+    pub stats: [Option<f32>; 5],
     pub act_rng: robots::RngState,
     pub upd_rng: robots::RngState,
     pub venv: robots::VecEnvState,
@@ -163,6 +185,8 @@ impl Checkpointed for Learner {
         match self {
             Learner::Otr(o) => o.save(prefix, store),
             Learner::Sac(s) => s.save(prefix, store),
+            Learner::Td3(t) => t.save(prefix, store),
+            Learner::Ddpg(d) => d.save(prefix, store),
         }
     }
 
@@ -170,6 +194,8 @@ impl Checkpointed for Learner {
         match self {
             Learner::Otr(o) => o.load(prefix, store),
             Learner::Sac(s) => s.load(prefix, store),
+            Learner::Td3(t) => t.load(prefix, store),
+            Learner::Ddpg(d) => d.load(prefix, store),
         }
     }
 }
@@ -296,7 +322,7 @@ impl Trainer {
         t.next_eval = st.next_eval;
         t.next_ckpt = st.next_ckpt;
         t.wall_before = st.wall_s;
-        let [q_loss, pi_loss, scale, mean_log_std, mean_q] = st.stats;
+        let [q_loss, pi_loss, scale, mean_log_std, mean_q] = st.stats.map(|x| x.unwrap_or(f32::NAN));
         t.stats = UpdateStats { q_loss, pi_loss, scale, mean_log_std, mean_q };
         // metrics.csv: the header and the rows up to the checkpoint's step.
         let csv_path = out.join("metrics.csv");
@@ -349,7 +375,7 @@ impl Trainer {
         let mut last_fps_t = (Instant::now(), self.step);
         let mut interrupted = false;
         while self.step < cfg.steps {
-            // Act: uniform random for start_steps, then the stochastic policy.
+            // Act: uniform random for start_steps, then the exploring policy.
             if self.step < cfg.start_steps {
                 for i in 0..k * ad {
                     let j = i % ad;
@@ -359,7 +385,7 @@ impl Trainer {
                 for (o, &x) in obs32.iter_mut().zip(&prev_obs) {
                     *o = x as f32;
                 }
-                self.learner.policy().act_sample(&mut self.pw, &obs32, &mut self.act_rng, &mut act32);
+                self.learner.explore(&mut self.pw, &obs32, &mut self.act_rng, &mut act32);
                 for (a, &x) in act.iter_mut().zip(&act32) {
                     *a = x as f64;
                 }
@@ -510,7 +536,7 @@ impl Trainer {
             next_eval: self.next_eval,
             next_ckpt: self.next_ckpt,
             wall_s,
-            stats: [st.q_loss, st.pi_loss, st.scale, st.mean_log_std, st.mean_q],
+            stats: [st.q_loss, st.pi_loss, st.scale, st.mean_log_std, st.mean_q].map(|x| (!x.is_nan()).then_some(x)),
             act_rng: robots::RngState::of(&self.act_rng),
             upd_rng: robots::RngState::of(&self.upd_rng),
             venv: self.venv.snapshot(),

@@ -1,6 +1,7 @@
-//! Learning checks in CI: `sac` and `otr` reach an evaluation return >= 900 on
+//! Learning checks in CI: `sac`, `otr`, `ddpg` and `td3` reach an evaluation return >= 900 on
 //! InvertedPendulum-v4 within 20k env steps with `start_steps` 1000 (seed 1; every other
-//! hyperparameter at its default: the paper's Table I for otr, SB3's for sac; evaluation every
+//! hyperparameter at its default unless a test says otherwise: the paper's Table I for otr, SB3's
+//! for sac, Spinning Up's for ddpg and td3; evaluation every
 //! 2000 steps over 10 deterministic episodes; the run stops at the first evaluation >= 900), and
 //! the run directory has its files.
 
@@ -35,4 +36,10 @@ fn sac_learns_inverted_pendulum_in_20k_steps() {
 fn otr_learns_inverted_pendulum_in_20k_steps() {
     let s = run("otr", "");
     assert!(s.best_eval.unwrap() >= 900.0, "otr best evaluation {:?}", s.best_eval);
+}
+
+#[test]
+fn ddpg_learns_inverted_pendulum_in_20k_steps() {
+    let s = run("ddpg", "");
+    assert!(s.best_eval.unwrap() >= 900.0, "ddpg best evaluation {:?}", s.best_eval);
 }

@@ -38,7 +38,8 @@ fn check(algo: &str) {
         &cfg,
         "env = \"InvertedPendulum-v4\"\nseed = 3\nenvs = 2\nstart_steps = 500\nupdate_after = 500\neval_every = 400\n\
          eval_episodes = 2\n[otr]\nbatch_size = 32\nn_action_samples = 8\nhidden = [32, 32]\n\
-         [sac]\nbatch_size = 32\nhidden = [32, 32]\n",
+         [sac]\nbatch_size = 32\nhidden = [32, 32]\n[td3]\nbatch_size = 32\nhidden = [32, 32]\n\
+         [ddpg]\nbatch_size = 32\nhidden = [32, 32]\n",
     )
     .unwrap();
     let (whole, split) = (tmp.join("whole"), tmp.join("split"));
@@ -64,6 +65,16 @@ fn otr_resume_takes_the_same_next_steps() {
 #[test]
 fn sac_resume_takes_the_same_next_steps() {
     check("sac");
+}
+
+#[test]
+fn td3_resume_takes_the_same_next_steps() {
+    check("td3");
+}
+
+#[test]
+fn ddpg_resume_takes_the_same_next_steps() {
+    check("ddpg");
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! Off-policy algorithms over the shared pieces: the twin Q networks with Polyak targets
 //! ([`TwinQ`]), the squashed Gaussian policy ([`crate::policy`]) and the replay buffer's batches.
-//! One algorithm per file: [`otr`] (the paper's off-policy trust region) and [`sac`].
+//! One algorithm per file: [`otr`] (the paper's off-policy trust region), [`sac`], [`td3`] and
+//! [`ddpg`] (off-policy), [`ppo`] and [`trpo`] (on-policy, trained by `crate::onpolicy`).
 
 pub mod ddpg;
 pub mod otr;
@@ -83,7 +84,7 @@ impl TwinQ {
 }
 
 /// One critic's regression step (see [`TwinQ::regress`]); returns its loss.
-fn regress_one(
+pub(crate) fn regress_one(
     q: &mut Mlp,
     opt: &mut Adam,
     ws: &mut MlpWorkspace,

@@ -42,3 +42,147 @@ impl Default for PpoConfig {
         }
     }
 }
+
+use super::UpdateStats;
+use crate::checkpoint::{Checkpointed, TensorStore};
+use crate::gaussian::{log_prob, log_prob_grad, DiagGaussian, GaussianWorkspace};
+use crate::nn::{Adam, AdamConfig};
+use crate::onpolicy::{EpochBatch, ValueFunction};
+use rand::Rng;
+
+/// The PPO learner: the Gaussian policy with its Adam (one per parameter group, same lr: the
+/// same as one Adam over both), the value function, and full-batch buffers.
+pub struct Ppo {
+    pub cfg: PpoConfig,
+    pub policy: DiagGaussian,
+    pub vf: ValueFunction,
+    pub pi_opt: Adam,
+    pub log_std_opt: Adam,
+    gw: GaussianWorkspace,
+    logp_old: Vec<f32>,
+    d_mu: Vec<f32>,
+    d_log_std: Vec<f32>,
+}
+
+impl Ppo {
+    /// Networks for `obs_dim` observations and the action box `[low, high]`, buffers for epochs of
+    /// up to `max_rows` transitions, products on `threads` threads.
+    pub fn new(
+        cfg: PpoConfig,
+        obs_dim: usize,
+        low: &[f64],
+        high: &[f64],
+        max_rows: usize,
+        threads: usize,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let policy = DiagGaussian::new(obs_dim, &cfg.hidden, low, high, cfg.log_std_init, rng);
+        let vf = ValueFunction::new(obs_dim, &cfg.hidden, cfg.vf_lr, max_rows, threads, rng);
+        let a = policy.act_dim;
+        Ppo {
+            pi_opt: Adam::new(policy.net.n_params(), AdamConfig::with_lr(cfg.pi_lr)),
+            log_std_opt: Adam::new(a, AdamConfig::with_lr(cfg.pi_lr)),
+            gw: policy.workspace(max_rows, threads),
+            logp_old: vec![0.0; max_rows],
+            d_mu: vec![0.0; max_rows * a],
+            d_log_std: vec![0.0; a],
+            policy,
+            vf,
+            cfg,
+        }
+    }
+
+    /// One epoch's update (Spinning Up's `ppo.update`): up to `train_pi_iters` full-batch Adam
+    /// steps on the clipped surrogate, stopping before the step once the mean approximate KL
+    /// exceeds 1.5 target_kl, then `train_v_iters` steps of the value regression.
+    pub fn update(&mut self, b: &EpochBatch) -> UpdateStats {
+        let (cfg, n, a) = (&self.cfg, b.n, self.policy.act_dim);
+        let (mut pi_loss, mut approx_kl) = (0.0, 0.0);
+        for it in 0..cfg.train_pi_iters {
+            let mu = self.policy.mean(&mut self.gw, b.obs());
+            if it == 0 {
+                // pi_theta_old: the policy that collected the epoch.
+                for r in 0..n {
+                    self.logp_old[r] = log_prob(&mu[r * a..(r + 1) * a], &self.policy.log_std, &b.act()[r * a..]);
+                }
+            }
+            (pi_loss, approx_kl) = clipped_surrogate(
+                mu,
+                &self.policy.log_std,
+                b.act(),
+                b.adv(),
+                &self.logp_old[..n],
+                cfg.clip_ratio,
+                &mut self.d_mu,
+                &mut self.d_log_std,
+            );
+            if approx_kl > 1.5 * cfg.target_kl {
+                break; // early stopping at the KL target
+            }
+            self.policy.backward(&mut self.gw, &self.d_mu, &self.d_log_std);
+            let p = &mut self.policy;
+            let (params, grads) = p.net.params_and_grads_mut();
+            self.pi_opt.step(params, grads);
+            self.log_std_opt.step(&mut p.log_std, &p.log_std_grad);
+        }
+        let v_loss = self.vf.fit(b.obs(), b.ret(), cfg.train_v_iters);
+        UpdateStats {
+            q_loss: v_loss,
+            pi_loss,
+            scale: approx_kl,
+            mean_log_std: self.policy.mean_log_std(),
+            mean_q: b.mean_value(),
+        }
+    }
+}
+
+/// The clipped surrogate loss of Schulman et al. 2017, eq. (7), negated for descent, over `n`
+/// states (rows of `mu`, `act`): with r = pi(a|s) / pi_old(a|s),
+/// `L = -1/n sum min(r A, clip(r, 1 - eps, 1 + eps) A)`. Writes dL/dmu into `d_mu` and dL/dlog_std
+/// (summed) into `d_log_std`; returns (L, mean approximate KL = mean(log pi_old - log pi)). A
+/// sample whose ratio is beyond 1 + eps with A > 0 (or below 1 - eps with A < 0) takes the
+/// constant clipped branch: zero gradient.
+#[allow(clippy::too_many_arguments)]
+pub fn clipped_surrogate(
+    mu: &[f32],
+    log_std: &[f32],
+    act: &[f32],
+    adv: &[f32],
+    logp_old: &[f32],
+    clip: f32,
+    d_mu: &mut [f32],
+    d_log_std: &mut [f32],
+) -> (f32, f32) {
+    let (n, a) = (logp_old.len(), log_std.len());
+    d_log_std.fill(0.0);
+    let (mut loss, mut kl) = (0.0f64, 0.0f64);
+    for r in 0..n {
+        let (m, x) = (&mu[r * a..(r + 1) * a], &act[r * a..(r + 1) * a]);
+        let logp = log_prob(m, log_std, x);
+        let ratio = (logp - logp_old[r]).exp();
+        let clipped = ratio.clamp(1.0 - clip, 1.0 + clip) * adv[r];
+        let unclipped = ratio * adv[r];
+        loss -= unclipped.min(clipped) as f64;
+        kl += (logp_old[r] - logp) as f64;
+        // d(-r A)/d logp = -r A where the unclipped term is the minimum, else 0.
+        let w = if unclipped <= clipped { -unclipped / n as f32 } else { 0.0 };
+        log_prob_grad(m, log_std, x, w, &mut d_mu[r * a..(r + 1) * a], d_log_std);
+    }
+    ((loss / n as f64) as f32, (kl / n as f64) as f32)
+}
+
+impl Checkpointed for Ppo {
+    fn save(&self, prefix: &str, store: &mut TensorStore) {
+        self.policy.save(&format!("{prefix}pi"), store);
+        self.pi_opt.save(&format!("{prefix}pi.net.adam"), store);
+        self.log_std_opt.save(&format!("{prefix}pi.log_std.adam"), store);
+        self.vf.save(&format!("{prefix}vf"), store);
+    }
+
+    fn load(&mut self, prefix: &str, store: &TensorStore) -> anyhow::Result<()> {
+        self.policy.load(&format!("{prefix}pi"), store)?;
+        self.pi_opt.load(&format!("{prefix}pi.net.adam"), store)?;
+        self.log_std_opt.load(&format!("{prefix}pi.log_std.adam"), store)?;
+        self.vf.load(&format!("{prefix}vf"), store)
+    }
+}

@@ -36,3 +36,163 @@ impl Default for Td3Config {
         }
     }
 }
+
+use super::{TwinQ, UpdateStats};
+use crate::buffer::Batch;
+use crate::checkpoint::{Checkpointed, TensorStore};
+use crate::nn::{Mlp, MlpWorkspace};
+use crate::policy::{std_normal, LogStd, PolicyWorkspace, SquashedGaussian};
+use rand::Rng;
+
+/// The learner's state: the deterministic actor mu(s) (a [`SquashedGaussian`] without spread:
+/// a = low + (high - low) (tanh(mu) + 1) / 2, Spinning Up's act_limit * tanh for symmetric bounds),
+/// its Polyak target, twin critics with targets, and work buffers.
+pub struct Td3 {
+    pub cfg: Td3Config,
+    pub actor: SquashedGaussian,
+    pub actor_target: Mlp,
+    pub critics: TwinQ,
+    /// Critic updates so far (the actor and the targets move every `policy_delay`-th).
+    pub updates: u64,
+    /// The last actor step's loss and mean Q (reported between delayed steps too).
+    last_actor: (f32, f32),
+    pw: PolicyWorkspace,
+    tws: MlpWorkspace,
+    qws: [MlpWorkspace; 2],
+    next_act: Vec<f32>,
+    act: Vec<f32>,
+    y: Vec<f32>,
+    d_out: [Vec<f32>; 2],
+}
+
+impl Td3 {
+    pub fn new(cfg: Td3Config, obs_dim: usize, low: &[f64], high: &[f64], rng: &mut impl Rng) -> Self {
+        let act_dim = low.len();
+        let actor = SquashedGaussian::new(obs_dim, &cfg.hidden, low, high, LogStd::Deterministic, cfg.pi_lr, rng);
+        let critics = TwinQ::new(obs_dim, act_dim, &cfg.hidden, cfg.q_lr, rng);
+        let b = cfg.batch_size;
+        Td3 {
+            actor_target: actor.net.clone(),
+            pw: actor.workspace(b),
+            tws: MlpWorkspace::new(&actor.net, b),
+            qws: critics.workspaces(b, b),
+            next_act: vec![0.0; b * act_dim],
+            act: vec![0.0; b * act_dim],
+            y: vec![0.0; b],
+            d_out: [vec![0.0; b], vec![0.0; b]],
+            updates: 0,
+            last_actor: (f32::NAN, f32::NAN),
+            cfg,
+            actor,
+            critics,
+        }
+    }
+
+    /// Exploration: mu(s) + N(0, act_noise^2) per coordinate, clipped to the bounds.
+    pub fn explore(&self, pw: &mut PolicyWorkspace, obs: &[f32], rng: &mut impl Rng, out: &mut [f32]) {
+        noisy_action(&self.actor, self.cfg.act_noise, pw, obs, rng, out);
+    }
+
+    pub fn update(&mut self, batch: &Batch, rng: &mut impl Rng) -> UpdateStats {
+        let (b, a) = (self.cfg.batch_size, self.actor.act_dim);
+        let cfg = &self.cfg;
+        // Critics: y = r + gamma (1 - d) min_i Q_target_i(s', clip(mu_target(s') + clip(eps))).
+        let mu_t = self.actor_target.forward(&mut self.tws, &batch.next_obs);
+        for k in 0..b * a {
+            let i = k % a;
+            let eps = (std_normal(rng) * cfg.target_noise).clamp(-cfg.noise_clip, cfg.noise_clip);
+            let (lo, hi) = (self.actor.low[i], self.actor.high[i]);
+            self.next_act[k] = (self.actor.squash(i, mu_t[k]) + eps).clamp(lo, hi);
+        }
+        self.critics.target_min(&mut self.qws, &batch.next_obs, &self.next_act, &mut self.y);
+        for r in 0..b {
+            self.y[r] = batch.rew[r] + cfg.gamma * (1.0 - batch.done[r]) * self.y[r];
+        }
+        let q_loss = self.critics.regress(&mut self.qws, &batch.obs, &batch.act, &self.y, &mut self.d_out);
+        self.updates += 1;
+        if self.updates % cfg.policy_delay as u64 == 0 {
+            // Actor (delayed): minimise -mean_b Q1(s, mu(s)), then all targets by Polyak averaging.
+            self.last_actor = actor_step(
+                &mut self.actor,
+                &self.critics.q[0],
+                &mut self.pw,
+                &mut self.qws[0],
+                batch,
+                &mut self.act,
+                &mut self.d_out[0],
+            );
+            self.critics.polyak(cfg.polyak);
+            self.actor_target.polyak_from(&self.actor.net, cfg.polyak);
+        }
+        let (pi_loss, mean_q) = self.last_actor;
+        UpdateStats { q_loss, pi_loss, scale: f32::NAN, mean_log_std: f32::NAN, mean_q }
+    }
+}
+
+/// mu(s) + N(0, noise^2), clipped to the actor's bounds (DDPG's and TD3's exploration).
+pub(crate) fn noisy_action(
+    actor: &SquashedGaussian,
+    noise: f32,
+    pw: &mut PolicyWorkspace,
+    obs: &[f32],
+    rng: &mut impl Rng,
+    out: &mut [f32],
+) {
+    actor.act_deterministic(pw, obs, out);
+    let a = actor.act_dim;
+    for (k, x) in out.iter_mut().enumerate() {
+        let i = k % a;
+        *x = (*x + noise * std_normal(rng)).clamp(actor.low[i], actor.high[i]);
+    }
+}
+
+/// One step of the deterministic actor on -mean_b Q(s, mu(s)) through `critic` (its parameters
+/// untouched). Returns (loss, mean Q).
+pub(crate) fn actor_step(
+    actor: &mut SquashedGaussian,
+    critic: &Mlp,
+    pw: &mut PolicyWorkspace,
+    qws: &mut MlpWorkspace,
+    batch: &Batch,
+    act: &mut [f32],
+    d_out: &mut [f32],
+) -> (f32, f32) {
+    let a = actor.act_dim;
+    let b = actor.dist(pw, &batch.obs);
+    for k in 0..b * a {
+        act[k] = actor.squash(k % a, pw.mu[k]);
+    }
+    let q = critic.forward_split(qws, &batch.obs, &act[..b * a], 1);
+    let mean_q = q.iter().sum::<f32>() / b as f32;
+    d_out[..b].iter_mut().for_each(|d| *d = 1.0);
+    critic.input_grad(qws, &d_out[..b]);
+    let dq_da = qws.action_grad();
+    for k in 0..b * a {
+        let i = k % a;
+        let t = pw.mu[k].tanh();
+        // a = low + (high - low) (tanh(mu) + 1) / 2: da/dmu = (high - low) / 2 (1 - tanh^2 mu).
+        let da_dmu = (actor.high[i] - actor.low[i]) * 0.5 * (1.0 - t * t);
+        pw.d_mu[k] = -dq_da[k] * da_dmu / b as f32;
+        pw.d_log_sigma[k] = 0.0;
+    }
+    actor.backward(pw, b);
+    actor.apply_gradients();
+    (-mean_q, mean_q)
+}
+
+impl Checkpointed for Td3 {
+    fn save(&self, prefix: &str, store: &mut TensorStore) {
+        self.actor.save(&format!("{prefix}policy"), store);
+        self.actor_target.save(&format!("{prefix}policy.target"), store);
+        self.critics.save(&format!("{prefix}critic"), store);
+        store.put_scalar(format!("{prefix}updates"), self.updates);
+    }
+
+    fn load(&mut self, prefix: &str, store: &TensorStore) -> anyhow::Result<()> {
+        self.actor.load(&format!("{prefix}policy"), store)?;
+        self.actor_target.load(&format!("{prefix}policy.target"), store)?;
+        self.critics.load(&format!("{prefix}critic"), store)?;
+        self.updates = store.scalar(&format!("{prefix}updates"))?;
+        Ok(())
+    }
+}
