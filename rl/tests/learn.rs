@@ -43,3 +43,12 @@ fn ddpg_learns_inverted_pendulum_in_20k_steps() {
     let s = run("ddpg", "");
     assert!(s.best_eval.unwrap() >= 900.0, "ddpg best evaluation {:?}", s.best_eval);
 }
+
+/// TD3 with two gradient steps per env step (`updates_per_step = 2`), so that its delayed actor
+/// (policy_delay 2) moves once per env step as DDPG's does. With one step per env step, Spinning
+/// Up's defaults reached 124 / 44 / 57 (seeds 1 / 2 / 3) by 20k steps; with two, 1000 at 12k (seed 1).
+#[test]
+fn td3_learns_inverted_pendulum_in_20k_steps() {
+    let s = run("td3", "updates_per_step = 2\n");
+    assert!(s.best_eval.unwrap() >= 900.0, "td3 best evaluation {:?}", s.best_eval);
+}
