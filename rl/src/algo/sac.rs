@@ -104,7 +104,11 @@ impl Sac {
         let (b, a) = (self.cfg.batch_size, self.policy.act_dim);
         let gamma = self.cfg.gamma;
         // a ~ pi(.|s), reparameterised; used by the entropy coefficient and the actor (SB3 order).
-        self.policy.dist(&mut self.pw, &batch.obs);
+        // The policy's passes on the states and on the next states run side by side.
+        {
+            let (policy, pw, pw_next) = (&self.policy, &mut self.pw, &mut self.pw_next);
+            rayon::join(|| policy.dist(pw, &batch.obs), || policy.dist(pw_next, &batch.next_obs));
+        }
         self.policy.sample_n(&self.pw, b, 1, rng.random(), &mut self.eps, &mut self.act, &mut self.logp);
         // alpha: this step uses the coefficient before its own update, as SB3 does.
         let alpha = self.log_alpha.exp();
@@ -114,7 +118,6 @@ impl Sac {
         self.log_alpha = la[0];
 
         // Critics: y = r + gamma (1 - d) (min_i Q_target_i(s', a') - alpha log pi(a'|s')).
-        self.policy.dist(&mut self.pw_next, &batch.next_obs);
         let mut scratch = std::mem::take(&mut self.dq_da);
         self.policy.sample_n(&self.pw_next, b, 1, rng.random(), &mut scratch, &mut self.next_act, &mut self.next_logp);
         self.dq_da = scratch;
