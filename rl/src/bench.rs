@@ -73,7 +73,9 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
         BenchCmd::Update { algo, env, epochs, config, json, .. } if rl::config::is_on_policy(&algo) => {
             update_on_policy(&algo, &env, epochs, config.as_deref(), json)
         }
-        BenchCmd::Update { algo, env, updates, config, json, .. } => update(&algo, &env, updates, config.as_deref(), json),
+        BenchCmd::Update { algo, env, updates, config, json, .. } => {
+            update(&algo, &env, updates, config.as_deref(), json)
+        }
     }
 }
 

@@ -52,7 +52,14 @@ pub struct GaussianWorkspace {
 }
 
 impl DiagGaussian {
-    pub fn new(obs_dim: usize, hidden: &[usize], low: &[f64], high: &[f64], log_std_init: f32, rng: &mut impl Rng) -> Self {
+    pub fn new(
+        obs_dim: usize,
+        hidden: &[usize],
+        low: &[f64],
+        high: &[f64],
+        log_std_init: f32,
+        rng: &mut impl Rng,
+    ) -> Self {
         let act_dim = low.len();
         let mut sizes = vec![obs_dim];
         sizes.extend_from_slice(hidden);

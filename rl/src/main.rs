@@ -185,8 +185,8 @@ fn train_config(a: &TrainArgs) -> Result<rl::config::TrainConfig> {
 fn train(a: TrainArgs) -> Result<()> {
     /// The off-policy trainer or the on-policy one (`is_on_policy(algo)`: ppo, trpo).
     enum AnyTrainer {
-        Off(rl::train::Trainer),
-        On(rl::onpolicy::OnPolicyTrainer),
+        Off(Box<rl::train::Trainer>),
+        On(Box<rl::onpolicy::OnPolicyTrainer>),
     }
     impl AnyTrainer {
         fn config(&self) -> &rl::config::TrainConfig {
@@ -232,9 +232,9 @@ fn train(a: TrainArgs) -> Result<()> {
         let cfg_file = dir.join("config.toml").display().to_string();
         let on_policy = rl::config::TrainConfig::from_file(&cfg_file).is_ok_and(|c| rl::config::is_on_policy(&c.algo));
         let t = if on_policy {
-            AnyTrainer::On(rl::onpolicy::OnPolicyTrainer::resume(dir, a.steps)?)
+            AnyTrainer::On(Box::new(rl::onpolicy::OnPolicyTrainer::resume(dir, a.steps)?))
         } else {
-            AnyTrainer::Off(rl::train::Trainer::resume(dir, a.steps)?)
+            AnyTrainer::Off(Box::new(rl::train::Trainer::resume(dir, a.steps)?))
         };
         let cfg = t.config();
         println!(
@@ -263,9 +263,9 @@ fn train(a: TrainArgs) -> Result<()> {
             out.display()
         );
         if rl::config::is_on_policy(&cfg.algo) {
-            AnyTrainer::On(rl::onpolicy::OnPolicyTrainer::new(&cfg, &out)?)
+            AnyTrainer::On(Box::new(rl::onpolicy::OnPolicyTrainer::new(&cfg, &out)?))
         } else {
-            AnyTrainer::Off(rl::train::Trainer::new(&cfg, &out)?)
+            AnyTrainer::Off(Box::new(rl::train::Trainer::new(&cfg, &out)?))
         }
     };
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));

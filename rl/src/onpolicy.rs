@@ -44,14 +44,7 @@ pub struct ValueFunction {
 }
 
 impl ValueFunction {
-    pub fn new(
-        obs_dim: usize,
-        hidden: &[usize],
-        lr: f32,
-        max_rows: usize,
-        threads: usize,
-        rng: &mut impl Rng,
-    ) -> Self {
+    pub fn new(obs_dim: usize, hidden: &[usize], lr: f32, max_rows: usize, threads: usize, rng: &mut impl Rng) -> Self {
         let mut sizes = vec![obs_dim];
         sizes.extend_from_slice(hidden);
         sizes.push(1);
@@ -343,7 +336,14 @@ pub enum OnPolicyLearner {
 }
 
 impl OnPolicyLearner {
-    pub fn new(cfg: &TrainConfig, od: usize, low: &[f64], high: &[f64], rows: usize, rng: &mut impl Rng) -> Result<Self> {
+    pub fn new(
+        cfg: &TrainConfig,
+        od: usize,
+        low: &[f64],
+        high: &[f64],
+        rows: usize,
+        rng: &mut impl Rng,
+    ) -> Result<Self> {
         let threads = learner_threads(cfg);
         Ok(match cfg.algo.as_str() {
             "ppo" => OnPolicyLearner::Ppo(Box::new(Ppo::new(cfg.ppo.clone(), od, low, high, rows, threads, rng))),
@@ -648,7 +648,14 @@ impl OnPolicyTrainer {
             bail!("{}: format {:?}, expected {ONPOLICY_CHECKPOINT_FORMAT:?}", state_path.display(), st.format);
         }
         if st.env != cfg.env || st.algo != cfg.algo {
-            bail!("{}: checkpoint of {} on {}, config.toml says {} on {}", state_path.display(), st.algo, st.env, cfg.algo, cfg.env);
+            bail!(
+                "{}: checkpoint of {} on {}, config.toml says {} on {}",
+                state_path.display(),
+                st.algo,
+                st.env,
+                cfg.algo,
+                cfg.env
+            );
         }
         let mut core = OnPolicyCore::new(&cfg)?;
         let lpath = dir.join("learner.safetensors");

@@ -108,8 +108,15 @@ impl Ddpg {
             &mut self.d_out,
         );
         // Actor: minimise -mean_b Q(s, mu(s)); then both targets by Polyak averaging.
-        let (pi_loss, mean_q) =
-            actor_step(&mut self.actor, &self.critic, &mut self.pw, &mut self.qws, batch, &mut self.act, &mut self.d_out);
+        let (pi_loss, mean_q) = actor_step(
+            &mut self.actor,
+            &self.critic,
+            &mut self.pw,
+            &mut self.qws,
+            batch,
+            &mut self.act,
+            &mut self.d_out,
+        );
         self.critic_target.polyak_from(&self.critic, cfg.polyak);
         self.actor_target.polyak_from(&self.actor.net, cfg.polyak);
         UpdateStats { q_loss, pi_loss, scale: f32::NAN, mean_log_std: f32::NAN, mean_q }

@@ -119,7 +119,7 @@ impl Trpo {
     /// `backtrack_coeff` until the mean KL(pi_old || pi) <= delta and the surrogate improves
     /// (`backtrack_iters` tries, else theta_old is kept); then `train_v_iters` value steps.
     pub fn update(&mut self, b: &EpochBatch) -> UpdateStats {
-        let (n, a, cfg) = (b.n, self.policy.act_dim, self.cfg.clone());
+        let (n, a, cfg) = (b.n, self.policy.act_dim, &self.cfg);
         // theta_old: mu_old, log pi_old and the gradient g of L = -1/n sum r A at r = 1.
         let mu = self.policy.mean(&mut self.gw, b.obs());
         self.mu_old[..n * a].copy_from_slice(mu);
@@ -127,14 +127,15 @@ impl Trpo {
         for r in 0..n {
             self.logp_old[r] = log_prob(&mu[r * a..(r + 1) * a], &self.policy.log_std, &b.act()[r * a..]);
         }
-        let loss_old = surrogate(mu, &self.policy.log_std, b, &self.logp_old[..n], Some((&mut self.d_mu, &mut self.d_log_std)));
+        let loss_old =
+            surrogate(mu, &self.policy.log_std, b, &self.logp_old[..n], Some((&mut self.d_mu, &mut self.d_log_std)));
         self.policy.backward(&mut self.gw, &self.d_mu, &self.d_log_std);
         self.policy.grads_to(&mut self.g);
         self.policy.params_to(&mut self.theta_old);
-        // x = H^-1 g, and the step size that puts the quadratic KL model at delta (eq. 11 / App. C).
+        // x = H^-1 g, and the step size that puts the quadratic KL model at delta (Appendix C).
         let (policy, gw) = (&mut self.policy, &mut self.gw);
-        let hvp = |v: &[f32], out: &mut [f32]| Trpo::hvp(policy, gw, cfg.damping_coeff, v, out);
-        let mut hvp = conjugate_gradient(hvp, &self.g, cfg.cg_iters, &mut self.x, &mut self.cg);
+        let mut hvp = |v: &[f32], out: &mut [f32]| Trpo::hvp(policy, gw, cfg.damping_coeff, v, out);
+        conjugate_gradient(&mut hvp, &self.g, cfg.cg_iters, &mut self.x, &mut self.cg);
         hvp(&self.x, &mut self.hx);
         let alpha = (2.0 * cfg.delta as f64 / (dot(&self.x, &self.hx) + 1e-8)).sqrt() as f32;
         // Backtracking line search on theta = theta_old - coeff^j alpha x.
@@ -163,7 +164,13 @@ impl Trpo {
             self.policy.set_params(&self.theta_old);
         }
         let v_loss = self.vf.fit(b.obs(), b.ret(), cfg.train_v_iters);
-        UpdateStats { q_loss: v_loss, pi_loss, scale: mean_kl, mean_log_std: self.policy.mean_log_std(), mean_q: b.mean_value() }
+        UpdateStats {
+            q_loss: v_loss,
+            pi_loss,
+            scale: mean_kl,
+            mean_log_std: self.policy.mean_log_std(),
+            mean_q: b.mean_value(),
+        }
     }
 }
 
@@ -211,14 +218,14 @@ fn dot(a: &[f32], b: &[f32]) -> f64 {
 
 /// `iters` conjugate-gradient iterations for A x = b from x = 0 (Hestenes and Stiefel 1952;
 /// Spinning Up's `cg`), A symmetric positive definite given by its product `apply(v, out)`.
-/// Dot products in f64. Returns `apply` for further products.
-pub fn conjugate_gradient<F: FnMut(&[f32], &mut [f32])>(
-    mut apply: F,
+/// Dot products in f64.
+pub fn conjugate_gradient(
+    apply: &mut impl FnMut(&[f32], &mut [f32]),
     b: &[f32],
     iters: usize,
     x: &mut [f32],
     ws: &mut CgWorkspace,
-) -> F {
+) {
     x.fill(0.0);
     ws.r.copy_from_slice(b);
     ws.p.copy_from_slice(b);
@@ -226,9 +233,9 @@ pub fn conjugate_gradient<F: FnMut(&[f32], &mut [f32])>(
     for _ in 0..iters {
         apply(&ws.p, &mut ws.z);
         let alpha = r_dot_old / (dot(&ws.p, &ws.z) + 1e-8);
-        for i in 0..x.len() {
-            x[i] += (alpha * ws.p[i] as f64) as f32;
-            ws.r[i] -= (alpha * ws.z[i] as f64) as f32;
+        for ((x, r), (&p, &z)) in x.iter_mut().zip(ws.r.iter_mut()).zip(ws.p.iter().zip(&ws.z)) {
+            *x += (alpha * p as f64) as f32;
+            *r -= (alpha * z as f64) as f32;
         }
         let r_dot_new = dot(&ws.r, &ws.r);
         let beta = r_dot_new / r_dot_old;
@@ -237,7 +244,6 @@ pub fn conjugate_gradient<F: FnMut(&[f32], &mut [f32])>(
         }
         r_dot_old = r_dot_new;
     }
-    apply
 }
 
 impl Checkpointed for Trpo {
