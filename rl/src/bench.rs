@@ -194,21 +194,26 @@ fn sim(id: &str, steps: usize, k: usize, threads: usize, as_json: bool) -> Resul
     }
     let pool = Arc::new(rayon::ThreadPoolBuilder::new().num_threads(threads).build()?);
     let rss0 = rss_bytes();
-    let mut venv = robots::VecEnv::builder(id).num_envs(k).pool(pool).build()?;
+    let mut venv = robots::VecEnv::builder(id).num_envs(k).pool(pool.clone()).build()?;
     venv.reset(Some(0));
     let rss_per_env = rss0.zip(rss_bytes()).map(|(a, b)| b.saturating_sub(a) as f64 / k as f64);
     let space = venv.action_space().clone();
     let mut rng = rl::util::rng(1000);
     let mut actions = vec![0.0; k * space.dim()];
     let per = steps.div_ceil(k);
-    let t0 = std::time::Instant::now();
-    for _ in 0..per {
-        for a in actions.chunks_mut(space.dim()) {
-            uniform_action_into(&mut rng, &space, a);
+    // The loop runs on one of the pool's threads, as a learner's would: that thread takes a
+    // share of every step, and the others are still spinning when the next step comes (from
+    // outside, each step would wait for sleeping workers to be woken and then wake this thread).
+    let secs = pool.install(|| -> Result<f64> {
+        let t0 = std::time::Instant::now();
+        for _ in 0..per {
+            for a in actions.chunks_mut(space.dim()) {
+                uniform_action_into(&mut rng, &space, a);
+            }
+            venv.step(&actions)?;
         }
-        venv.step(&actions)?;
-    }
-    let secs = t0.elapsed().as_secs_f64();
+        Ok(t0.elapsed().as_secs_f64())
+    })?;
     let resets = venv.episodes();
     let total = per * k;
     let sps = total as f64 / secs;
