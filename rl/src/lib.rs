@@ -9,5 +9,6 @@ pub mod gaussian;
 pub mod nn;
 pub mod onpolicy;
 pub mod policy;
+pub mod rundir;
 pub mod train;
 pub mod util;

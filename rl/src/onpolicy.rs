@@ -19,7 +19,7 @@ use crate::config::{is_on_policy, TrainConfig};
 use crate::export::ExportedPolicy;
 use crate::gaussian::{DiagGaussian, GaussianWorkspace};
 use crate::nn::{Activation, Adam, AdamConfig, GemmConfig, GradMode, Mlp, MlpWorkspace};
-use crate::train::{learner_threads, RunOptions, RunSummary, CSV_HEADER};
+use crate::train::{learner_threads, RunOptions, RunSummary};
 use anyhow::{bail, Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -584,7 +584,7 @@ pub struct OnPolicyState {
     pub next_ckpt: usize,
     pub wall_s: f64,
     /// The last update's statistics: q_loss (value loss), pi_loss, scale (KL), log_std, mean_q (mean V).
-    pub stats: [f32; 5],
+    pub stats: [Option<f32>; 5],
     pub act_rng: robots::RngState,
     pub normalizer: Option<ObsNormalizer>,
     pub venv: robots::VecEnvState,
@@ -607,9 +607,7 @@ impl OnPolicyTrainer {
     /// A fresh run of `cfg` into `out` (creates it; writes `config.toml` and the metrics header).
     pub fn new(cfg: &TrainConfig, out: &Path) -> Result<Self> {
         let core = OnPolicyCore::new(cfg)?;
-        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-        crate::util::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
-        crate::util::write_atomic(&out.join("metrics.csv"), format!("{CSV_HEADER}\n").as_bytes())?;
+        crate::rundir::create(out, cfg)?;
         Ok(Self::around(core, out))
     }
 
@@ -631,16 +629,8 @@ impl OnPolicyTrainer {
     /// crash between the renames), with its own `config.toml`; `steps` changes the total.
     /// metrics.csv keeps its rows up to the checkpoint.
     pub fn resume(out: &Path, steps: Option<usize>) -> Result<Self> {
-        let cfg_path = out.join("config.toml");
-        let mut cfg = TrainConfig::from_file(&cfg_path.to_string_lossy())
-            .with_context(|| format!("{}: not a run directory", out.display()))?;
-        if let Some(s) = steps {
-            cfg.steps = s;
-        }
-        let dir = [out.join("checkpoint"), out.join("checkpoint.old")]
-            .into_iter()
-            .find(|d| d.join("state.json").is_file())
-            .ok_or_else(|| anyhow::anyhow!("{}: no checkpoint/state.json to resume from", out.display()))?;
+        let cfg = crate::rundir::load_config(out, steps)?;
+        let dir = crate::rundir::find_checkpoint(out)?;
         let state_path = dir.join("state.json");
         let st: OnPolicyState = serde_json::from_str(&std::fs::read_to_string(&state_path)?)
             .with_context(|| format!("{}: not an on-policy checkpoint", state_path.display()))?;
@@ -673,18 +663,8 @@ impl OnPolicyTrainer {
         let mut t = Self::around(core, out);
         (t.last_eval, t.last_eval_step, t.best_eval) = (st.last_eval, st.last_eval_step, st.best_eval);
         (t.next_eval, t.next_ckpt, t.wall_before) = (st.next_eval, st.next_ckpt, st.wall_s);
-        let [q_loss, pi_loss, scale, mean_log_std, mean_q] = st.stats;
-        t.stats = UpdateStats { q_loss, pi_loss, scale, mean_log_std, mean_q };
-        let csv_path = out.join("metrics.csv");
-        let old = std::fs::read_to_string(&csv_path).unwrap_or_default();
-        let mut kept = format!("{CSV_HEADER}\n");
-        for line in old.lines().skip(1) {
-            if line.split(',').next().and_then(|s| s.parse::<usize>().ok()).is_some_and(|s| s <= st.step) {
-                kept.push_str(line);
-                kept.push('\n');
-            }
-        }
-        crate::util::write_atomic(&csv_path, kept.as_bytes())?;
+        t.stats = crate::rundir::stats_from_state(st.stats);
+        crate::rundir::truncate_metrics(out, st.step)?;
         Ok(t)
     }
 
@@ -743,23 +723,17 @@ impl OnPolicyTrainer {
                 last_fps_t = (now, step);
                 let rr = &self.core.recent_returns;
                 let train_ret = if rr.is_empty() { f64::NAN } else { rr.iter().sum::<f64>() / rr.len() as f64 };
-                let st = &self.stats;
-                writeln!(
-                    csv,
-                    "{step},{:.3},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{:.1},{},{:.4},{:.1}",
-                    self.wall_before + t0.elapsed().as_secs_f64(),
-                    ev.0,
-                    ev.1,
-                    st.q_loss,
-                    st.pi_loss,
-                    st.scale,
-                    st.mean_log_std,
-                    st.mean_q,
+                crate::rundir::MetricsRow {
+                    step,
+                    wall_s: self.wall_before + t0.elapsed().as_secs_f64(),
+                    eval: ev,
+                    stats: self.stats,
                     fps,
-                    self.core.episodes,
-                    train_ret,
-                    0.0
-                )?;
+                    episodes: self.core.episodes,
+                    train_return: train_ret,
+                    bytes_per_transition: 0.0,
+                }
+                .write(&mut csv)?;
                 csv.flush()?;
                 if let Some(b) = &bar {
                     b.set_message(format!("eval {:.1} ± {:.1} (best {:.1})", ev.0, ev.1, self.best_eval.unwrap()));
@@ -796,53 +770,37 @@ impl OnPolicyTrainer {
         })
     }
 
-    /// Write `out/checkpoint/` atomically, as [`crate::train::Trainer`] does: the files go to
-    /// `checkpoint.new/`, the old checkpoint becomes `checkpoint.old/`, the new one takes its
-    /// place, then the old one is removed.
+    /// Write `out/checkpoint/` (see [`crate::rundir::write_checkpoint`]): the exported policy,
+    /// learner.safetensors and state.json.
     fn write_checkpoint(&self, wall_s: f64) -> Result<()> {
-        let (new, cur, old) =
-            (self.out.join("checkpoint.new"), self.out.join("checkpoint"), self.out.join("checkpoint.old"));
-        if new.exists() {
-            std::fs::remove_dir_all(&new)?;
-        }
-        std::fs::create_dir_all(&new)?;
-        let c = &self.core;
-        c.export().save(&new.join("policy.safetensors"))?;
-        let mut store = TensorStore::default();
-        c.learner.save("", &mut store);
-        crate::util::write_atomic(&new.join("learner.safetensors"), &store.to_bytes()?)?;
-        let st = &self.stats;
-        let state = OnPolicyState {
-            format: ONPOLICY_CHECKPOINT_FORMAT.into(),
-            env: c.cfg.env.clone(),
-            algo: c.cfg.algo.clone(),
-            step: c.step,
-            episodes: c.episodes,
-            dropped_unstable: c.dropped,
-            recent_returns: c.recent_returns.iter().copied().collect(),
-            last_eval: self.last_eval,
-            last_eval_step: self.last_eval_step,
-            best_eval: self.best_eval,
-            next_eval: self.next_eval,
-            next_ckpt: self.next_ckpt,
-            wall_s,
-            stats: [st.q_loss, st.pi_loss, st.scale, st.mean_log_std, st.mean_q],
-            act_rng: robots::RngState::of(&c.act_rng),
-            normalizer: c.norm.clone(),
-            venv: c.venv.snapshot(),
-        };
-        crate::util::write_atomic(&new.join("state.json"), serde_json::to_string(&state)?.as_bytes())?;
-        if old.exists() {
-            std::fs::remove_dir_all(&old)?;
-        }
-        if cur.exists() {
-            std::fs::rename(&cur, &old)?;
-        }
-        std::fs::rename(&new, &cur)?;
-        if old.exists() {
-            std::fs::remove_dir_all(&old)?;
-        }
-        Ok(())
+        crate::rundir::write_checkpoint(&self.out, |dir| {
+            let c = &self.core;
+            c.export().save(&dir.join("policy.safetensors"))?;
+            let mut store = TensorStore::default();
+            c.learner.save("", &mut store);
+            crate::util::write_atomic(&dir.join("learner.safetensors"), &store.to_bytes()?)?;
+            let st = &self.stats;
+            let state = OnPolicyState {
+                format: ONPOLICY_CHECKPOINT_FORMAT.into(),
+                env: c.cfg.env.clone(),
+                algo: c.cfg.algo.clone(),
+                step: c.step,
+                episodes: c.episodes,
+                dropped_unstable: c.dropped,
+                recent_returns: c.recent_returns.iter().copied().collect(),
+                last_eval: self.last_eval,
+                last_eval_step: self.last_eval_step,
+                best_eval: self.best_eval,
+                next_eval: self.next_eval,
+                next_ckpt: self.next_ckpt,
+                wall_s,
+                stats: crate::rundir::stats_to_state(st),
+                act_rng: robots::RngState::of(&c.act_rng),
+                normalizer: c.norm.clone(),
+                venv: c.venv.snapshot(),
+            };
+            crate::util::write_atomic(&dir.join("state.json"), serde_json::to_string(&state)?.as_bytes())
+        })
     }
 }
 

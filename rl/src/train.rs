@@ -147,9 +147,7 @@ pub struct RunSummary {
     pub dropped_unstable: usize,
 }
 
-/// The columns of `metrics.csv` (one row per evaluation).
-pub const CSV_HEADER: &str =
-    "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,train_return,bytes_per_transition";
+pub use crate::rundir::CSV_HEADER;
 
 /// Format tag of `checkpoint/state.json`.
 pub const CHECKPOINT_FORMAT: &str = "rl-checkpoint/1";
@@ -227,11 +225,8 @@ impl Trainer {
     /// A fresh run of `cfg` into `out` (creates it; writes `config.toml` and the metrics header).
     pub fn new(cfg: &TrainConfig, out: &Path) -> Result<Trainer> {
         cfg.validate()?;
-        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-        crate::util::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
-        crate::util::write_atomic(&out.join("metrics.csv"), format!("{CSV_HEADER}\n").as_bytes())?;
-        let t = Trainer::build(cfg, out)?;
-        Ok(t)
+        crate::rundir::create(out, cfg)?;
+        Trainer::build(cfg, out)
     }
 
     /// The objects of a run of `cfg`, at step 0.
@@ -272,16 +267,8 @@ impl Trainer {
     /// crash came between the two renames of a checkpoint write), with its own `config.toml`;
     /// `steps` extends (or shortens) the total. metrics.csv keeps its rows up to the checkpoint.
     pub fn resume(out: &Path, steps: Option<usize>) -> Result<Trainer> {
-        let cfg_path = out.join("config.toml");
-        let mut cfg = TrainConfig::from_file(&cfg_path.to_string_lossy())
-            .with_context(|| format!("{}: not a run directory", out.display()))?;
-        if let Some(s) = steps {
-            cfg.steps = s;
-        }
-        let dir = [out.join("checkpoint"), out.join("checkpoint.old")]
-            .into_iter()
-            .find(|d| d.join("state.json").is_file())
-            .ok_or_else(|| anyhow::anyhow!("{}: no checkpoint/state.json to resume from", out.display()))?;
+        let cfg = crate::rundir::load_config(out, steps)?;
+        let dir = crate::rundir::find_checkpoint(out)?;
         let state_path = dir.join("state.json");
         let text = std::fs::read_to_string(&state_path)?;
         let st: RunState =
@@ -322,20 +309,8 @@ impl Trainer {
         t.next_eval = st.next_eval;
         t.next_ckpt = st.next_ckpt;
         t.wall_before = st.wall_s;
-        let [q_loss, pi_loss, scale, mean_log_std, mean_q] = st.stats.map(|x| x.unwrap_or(f32::NAN));
-        t.stats = UpdateStats { q_loss, pi_loss, scale, mean_log_std, mean_q };
-        // metrics.csv: the header and the rows up to the checkpoint's step.
-        let csv_path = out.join("metrics.csv");
-        let old = std::fs::read_to_string(&csv_path).unwrap_or_default();
-        let mut kept = format!("{CSV_HEADER}\n");
-        for line in old.lines().skip(1) {
-            let row_step: Option<usize> = line.split(',').next().and_then(|s| s.parse().ok());
-            if row_step.is_some_and(|s| s <= st.step) {
-                kept.push_str(line);
-                kept.push('\n');
-            }
-        }
-        crate::util::write_atomic(&csv_path, kept.as_bytes())?;
+        t.stats = crate::rundir::stats_from_state(st.stats);
+        crate::rundir::truncate_metrics(out, st.step)?;
         Ok(t)
     }
 
@@ -452,23 +427,17 @@ impl Trainer {
                 } else {
                     self.recent_returns.iter().sum::<f64>() / self.recent_returns.len() as f64
                 };
-                let st = &self.stats;
-                writeln!(
-                    csv,
-                    "{step},{:.3},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{:.1},{},{:.4},{:.1}",
-                    self.wall_before + t0.elapsed().as_secs_f64(),
-                    ev.0,
-                    ev.1,
-                    st.q_loss,
-                    st.pi_loss,
-                    st.scale,
-                    st.mean_log_std,
-                    st.mean_q,
+                crate::rundir::MetricsRow {
+                    step,
+                    wall_s: self.wall_before + t0.elapsed().as_secs_f64(),
+                    eval: ev,
+                    stats: self.stats,
                     fps,
-                    self.episodes,
-                    train_ret,
-                    self.buffer.bytes_per_transition()
-                )?;
+                    episodes: self.episodes,
+                    train_return: train_ret,
+                    bytes_per_transition: self.buffer.bytes_per_transition(),
+                }
+                .write(&mut csv)?;
                 csv.flush()?;
                 if let Some(b) = &bar {
                     b.set_message(format!("eval {:.1} ± {:.1} (best {:.1})", ev.0, ev.1, self.best_eval.unwrap()));
@@ -505,54 +474,37 @@ impl Trainer {
         })
     }
 
-    /// Write `out/checkpoint/` atomically: the files go to `checkpoint.new/`, the old checkpoint is
-    /// renamed to `checkpoint.old/`, the new one into place, then the old one is removed. At every
-    /// instant one complete checkpoint exists under one of the names [`Trainer::resume`] reads.
+    /// Write `out/checkpoint/` (see [`crate::rundir::write_checkpoint`]): the exported policy,
+    /// learner.safetensors, buffer.bin and state.json.
     fn write_checkpoint(&self, wall_s: f64) -> Result<()> {
-        let (new, cur, old) =
-            (self.out.join("checkpoint.new"), self.out.join("checkpoint"), self.out.join("checkpoint.old"));
-        if new.exists() {
-            std::fs::remove_dir_all(&new)?;
-        }
-        std::fs::create_dir_all(&new)?;
-        let cfg = &self.cfg;
-        ExportedPolicy::from_policy(self.learner.policy(), &cfg.env, &cfg.algo)
-            .save(&new.join("policy.safetensors"))?;
-        let mut store = TensorStore::default();
-        self.learner.save("", &mut store);
-        crate::util::write_atomic(&new.join("learner.safetensors"), &store.to_bytes()?)?;
-        crate::util::write_atomic(&new.join("buffer.bin"), &self.buffer.to_bytes())?;
-        let st = &self.stats;
-        let state = RunState {
-            format: CHECKPOINT_FORMAT.into(),
-            env: cfg.env.clone(),
-            algo: cfg.algo.clone(),
-            step: self.step,
-            episodes: self.episodes,
-            dropped_unstable: self.dropped,
-            recent_returns: self.recent_returns.iter().copied().collect(),
-            last_eval: self.last_eval,
-            best_eval: self.best_eval,
-            next_eval: self.next_eval,
-            next_ckpt: self.next_ckpt,
-            wall_s,
-            stats: [st.q_loss, st.pi_loss, st.scale, st.mean_log_std, st.mean_q].map(|x| (!x.is_nan()).then_some(x)),
-            act_rng: robots::RngState::of(&self.act_rng),
-            upd_rng: robots::RngState::of(&self.upd_rng),
-            venv: self.venv.snapshot(),
-        };
-        crate::util::write_atomic(&new.join("state.json"), serde_json::to_string(&state)?.as_bytes())?;
-        if old.exists() {
-            std::fs::remove_dir_all(&old)?;
-        }
-        if cur.exists() {
-            std::fs::rename(&cur, &old)?;
-        }
-        std::fs::rename(&new, &cur)?;
-        if old.exists() {
-            std::fs::remove_dir_all(&old)?;
-        }
-        Ok(())
+        crate::rundir::write_checkpoint(&self.out, |dir| {
+            let cfg = &self.cfg;
+            ExportedPolicy::from_policy(self.learner.policy(), &cfg.env, &cfg.algo)
+                .save(&dir.join("policy.safetensors"))?;
+            let mut store = TensorStore::default();
+            self.learner.save("", &mut store);
+            crate::util::write_atomic(&dir.join("learner.safetensors"), &store.to_bytes()?)?;
+            crate::util::write_atomic(&dir.join("buffer.bin"), &self.buffer.to_bytes())?;
+            let state = RunState {
+                format: CHECKPOINT_FORMAT.into(),
+                env: cfg.env.clone(),
+                algo: cfg.algo.clone(),
+                step: self.step,
+                episodes: self.episodes,
+                dropped_unstable: self.dropped,
+                recent_returns: self.recent_returns.iter().copied().collect(),
+                last_eval: self.last_eval,
+                best_eval: self.best_eval,
+                next_eval: self.next_eval,
+                next_ckpt: self.next_ckpt,
+                wall_s,
+                stats: crate::rundir::stats_to_state(&self.stats),
+                act_rng: robots::RngState::of(&self.act_rng),
+                upd_rng: robots::RngState::of(&self.upd_rng),
+                venv: self.venv.snapshot(),
+            };
+            crate::util::write_atomic(&dir.join("state.json"), serde_json::to_string(&state)?.as_bytes())
+        })
     }
 }
 

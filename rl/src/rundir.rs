@@ -1,0 +1,127 @@
+//! What both trainers (off-policy [`crate::train::Trainer`], on-policy
+//! [`crate::onpolicy::OnPolicyTrainer`]) keep in a run directory: `config.toml`, `metrics.csv`
+//! (a header and one row per evaluation, cut back to the checkpoint's step on resume) and
+//! `checkpoint/`, replaced atomically as a whole.
+
+use crate::algo::UpdateStats;
+use crate::config::TrainConfig;
+use anyhow::{Context, Result};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The columns of `metrics.csv` (one row per evaluation).
+pub const CSV_HEADER: &str =
+    "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,train_return,bytes_per_transition";
+
+/// One row of `metrics.csv`.
+pub struct MetricsRow {
+    pub step: usize,
+    pub wall_s: f64,
+    /// Evaluation mean and std of the return.
+    pub eval: (f64, f64),
+    pub stats: UpdateStats,
+    pub fps: f64,
+    pub episodes: usize,
+    /// Mean return of the last (up to) 10 training episodes; NaN before the first ends.
+    pub train_return: f64,
+    pub bytes_per_transition: f64,
+}
+
+impl MetricsRow {
+    pub fn write(&self, w: &mut impl Write) -> std::io::Result<()> {
+        let st = &self.stats;
+        writeln!(
+            w,
+            "{},{:.3},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{:.1},{},{:.4},{:.1}",
+            self.step,
+            self.wall_s,
+            self.eval.0,
+            self.eval.1,
+            st.q_loss,
+            st.pi_loss,
+            st.scale,
+            st.mean_log_std,
+            st.mean_q,
+            self.fps,
+            self.episodes,
+            self.train_return,
+            self.bytes_per_transition
+        )
+    }
+}
+
+/// A fresh run directory: created, with `config.toml` and the metrics header.
+pub fn create(out: &Path, cfg: &TrainConfig) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    crate::util::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
+    crate::util::write_atomic(&out.join("metrics.csv"), format!("{CSV_HEADER}\n").as_bytes())
+}
+
+/// The run's own configuration (`out/config.toml`), with `steps` replacing its total if given.
+pub fn load_config(out: &Path, steps: Option<usize>) -> Result<TrainConfig> {
+    let path = out.join("config.toml");
+    let mut cfg = TrainConfig::from_file(&path.to_string_lossy())
+        .with_context(|| format!("{}: not a run directory", out.display()))?;
+    if let Some(s) = steps {
+        cfg.steps = s;
+    }
+    Ok(cfg)
+}
+
+/// The checkpoint to resume from: `out/checkpoint/`, or `checkpoint.old/` if a crash came between
+/// the two renames of [`write_checkpoint`].
+pub fn find_checkpoint(out: &Path) -> Result<PathBuf> {
+    [out.join("checkpoint"), out.join("checkpoint.old")]
+        .into_iter()
+        .find(|d| d.join("state.json").is_file())
+        .ok_or_else(|| anyhow::anyhow!("{}: no checkpoint/state.json to resume from", out.display()))
+}
+
+/// Write `out/checkpoint/` atomically: `fill` writes the files into `checkpoint.new/`, the old
+/// checkpoint is renamed to `checkpoint.old/`, the new one into place, then the old one is
+/// removed. At every instant one complete checkpoint exists under a name [`find_checkpoint`] reads.
+pub fn write_checkpoint(out: &Path, fill: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let (new, cur, old) = (out.join("checkpoint.new"), out.join("checkpoint"), out.join("checkpoint.old"));
+    if new.exists() {
+        std::fs::remove_dir_all(&new)?;
+    }
+    std::fs::create_dir_all(&new)?;
+    fill(&new)?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old)?;
+    }
+    if cur.exists() {
+        std::fs::rename(&cur, &old)?;
+    }
+    std::fs::rename(&new, &cur)?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old)?;
+    }
+    Ok(())
+}
+
+/// Keep the header and the rows up to `step` of `out/metrics.csv` (rewritten atomically).
+pub fn truncate_metrics(out: &Path, step: usize) -> Result<()> {
+    let path = out.join("metrics.csv");
+    let old = std::fs::read_to_string(&path).unwrap_or_default();
+    let mut kept = format!("{CSV_HEADER}\n");
+    for line in old.lines().skip(1) {
+        if line.split(',').next().and_then(|s| s.parse::<usize>().ok()).is_some_and(|s| s <= step) {
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    crate::util::write_atomic(&path, kept.as_bytes())
+}
+
+/// [`UpdateStats`] as a checkpoint stores them: q_loss, pi_loss, scale, mean_log_std, mean_q,
+/// NaN as null (JSON has no NaN).
+pub fn stats_to_state(st: &UpdateStats) -> [Option<f32>; 5] {
+    [st.q_loss, st.pi_loss, st.scale, st.mean_log_std, st.mean_q].map(|x| (!x.is_nan()).then_some(x))
+}
+
+/// Inverse of [`stats_to_state`].
+pub fn stats_from_state(s: [Option<f32>; 5]) -> UpdateStats {
+    let [q_loss, pi_loss, scale, mean_log_std, mean_q] = s.map(|x| x.unwrap_or(f32::NAN));
+    UpdateStats { q_loss, pi_loss, scale, mean_log_std, mean_q }
+}
