@@ -96,7 +96,7 @@ impl TrainConfig {
     /// The default with a TOML file's keys laid over it.
     pub fn from_file(path: &str) -> Result<Self> {
         let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
-        Self::from_toml_over_default(&text).with_context(|| format!("{path}"))
+        Self::from_toml_over_default(&text).with_context(|| path.to_string())
     }
 
     pub fn from_toml_over_default(text: &str) -> Result<Self> {

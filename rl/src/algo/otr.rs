@@ -9,6 +9,7 @@
 //!    window of w estimates C_k = gamma^2 max|A| / (1 - gamma)^2 (eqs. 28-29); the target ratio
 //!    r_hat = exp(A/C) / mean_n exp(A/C) (eq. 22); the gradient (1/B) sum_b sum_n (1 - r_hat)
 //!    grad log pi(a_n|s_b) (eq. 21) is applied by Adam (descent on J_pi, eq. 18).
+//!
 //! log pi(a_n|s_b) comes from mu(s_b), sigma(s_b) in closed form, so the policy network runs on
 //! the B states; the B*N rows go through the Q networks, whose first layer splits into a state
 //! part computed once per state and an action part per sample.
