@@ -13,8 +13,8 @@
       Both of the above and `rl bench update --json` for otr (min and q1) and sac, interleaved,
       printing the ratios (ours / PyTorch) as a Markdown table.
 
-torch threads: all cores (torch.set_num_threads(os.cpu_count())), as ours. Versions: tools/requirements.txt
-plus torch and stable-baselines3 (see the pins there).
+torch threads: all cores (torch.set_num_threads(os.cpu_count())), as ours. Versions: tools/requirements-bench.txt
+(pip install -r tools/requirements-bench.txt).
 """
 
 import argparse
