@@ -710,19 +710,13 @@ impl OnPolicyTrainer {
             let stop_now = interrupted || stop.load(Ordering::SeqCst);
             let step = self.core.step;
             if (step >= self.next_eval || step >= cfg.steps || stop_now) && self.last_eval_step != Some(step) {
-                let ev = self.core.evaluate(cfg.seed.wrapping_mul(1_000_003).wrapping_add(step as u64))?;
+                let ev = self.core.evaluate(crate::rundir::eval_seed(cfg.seed, step))?;
                 (self.last_eval, self.last_eval_step) = (Some(ev), Some(step));
-                let policy = self.core.export();
-                policy.save(&self.out.join("policy.safetensors"))?;
-                if self.best_eval.is_none_or(|b| ev.0 > b) {
-                    self.best_eval = Some(ev.0);
-                    policy.save(&self.out.join("best.safetensors"))?;
-                }
+                crate::rundir::save_policies(&self.out, &self.core.export(), ev.0, &mut self.best_eval)?;
                 let now = Instant::now();
                 let fps = (step - last_fps_t.1) as f64 / now.duration_since(last_fps_t.0).as_secs_f64().max(1e-9);
                 last_fps_t = (now, step);
-                let rr = &self.core.recent_returns;
-                let train_ret = if rr.is_empty() { f64::NAN } else { rr.iter().sum::<f64>() / rr.len() as f64 };
+                let train_ret = crate::rundir::mean_or_nan(self.core.recent_returns.iter());
                 crate::rundir::MetricsRow {
                     step,
                     wall_s: self.wall_before + t0.elapsed().as_secs_f64(),
@@ -738,17 +732,13 @@ impl OnPolicyTrainer {
                 if let Some(b) = &bar {
                     b.set_message(format!("eval {:.1} ± {:.1} (best {:.1})", ev.0, ev.1, self.best_eval.unwrap()));
                 }
-                while self.next_eval <= step {
-                    self.next_eval += cfg.eval_every.max(1);
-                }
+                crate::rundir::advance_past(&mut self.next_eval, step, cfg.eval_every);
                 if cfg.stop_at_return.is_some_and(|t| ev.0 >= t) {
                     break;
                 }
             }
             if step >= self.next_ckpt {
-                while self.next_ckpt <= step {
-                    self.next_ckpt += cfg.checkpoint_every.max(1);
-                }
+                crate::rundir::advance_past(&mut self.next_ckpt, step, cfg.checkpoint_every);
                 self.write_checkpoint(self.wall_before + t0.elapsed().as_secs_f64())?;
             }
             if stop_now {

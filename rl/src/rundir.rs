@@ -125,3 +125,42 @@ pub fn stats_from_state(s: [Option<f32>; 5]) -> UpdateStats {
     let [q_loss, pi_loss, scale, mean_log_std, mean_q] = s.map(|x| x.unwrap_or(f32::NAN));
     UpdateStats { q_loss, pi_loss, scale, mean_log_std, mean_q }
 }
+
+/// The seed of the evaluation envs at `step` (instance i gets `+ i`): fixed per run and step, so a
+/// resumed run evaluates on the same episodes as an uninterrupted one.
+pub fn eval_seed(seed: u64, step: usize) -> u64 {
+    seed.wrapping_mul(1_000_003).wrapping_add(step as u64)
+}
+
+/// After an evaluation with mean return `mean`: `out/policy.safetensors`, and
+/// `out/best.safetensors` (with `best` updated) when it beats the best so far.
+pub fn save_policies(
+    out: &Path,
+    policy: &crate::export::ExportedPolicy,
+    mean: f64,
+    best: &mut Option<f64>,
+) -> Result<()> {
+    policy.save(&out.join("policy.safetensors"))?;
+    if best.is_none_or(|b| mean > b) {
+        *best = Some(mean);
+        policy.save(&out.join("best.safetensors"))?;
+    }
+    Ok(())
+}
+
+/// Move a schedule point (`next_eval`, `next_ckpt`) past `step` in strides of `every`.
+pub fn advance_past(next: &mut usize, step: usize, every: usize) {
+    while *next <= step {
+        *next += every.max(1);
+    }
+}
+
+/// Mean of the recent training returns; NaN before the first episode ends.
+pub fn mean_or_nan<'a>(xs: impl ExactSizeIterator<Item = &'a f64>) -> f64 {
+    let n = xs.len();
+    if n == 0 {
+        f64::NAN
+    } else {
+        xs.sum::<f64>() / n as f64
+    }
+}

@@ -9,8 +9,6 @@ use rl::algo::trpo::{conjugate_gradient, CgWorkspace, Trpo, TrpoConfig};
 use rl::config::TrainConfig;
 use rl::gaussian::{kl, log_prob, DiagGaussian};
 use rl::onpolicy::{EpochBatch, ValueFunction};
-use std::path::Path;
-use std::process::Command;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
@@ -341,66 +339,6 @@ fn ppo_learns_inverted_pendulum_in_100k_steps() {
 fn trpo_learns_inverted_pendulum_in_100k_steps() {
     let s = learn("trpo");
     assert!(s.best_eval.unwrap() >= 900.0, "trpo best evaluation {:?}", s.best_eval);
-}
-
-fn rl_bin(args: &[&str]) {
-    let out = Command::new(env!("CARGO_BIN_EXE_rl")).args(args).output().expect("rl runs");
-    assert!(out.status.success(), "rl {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
-}
-
-/// metrics.csv rows without the wall-clock and fps columns.
-fn rows(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let skip: Vec<usize> =
-        header.iter().enumerate().filter(|(_, h)| ["wall_s", "fps"].contains(h)).map(|(i, _)| i).collect();
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            l.split(',').enumerate().filter(|(i, _)| !skip.contains(i)).map(|(_, v)| v).collect::<Vec<_>>().join(",")
-        })
-        .collect()
-}
-
-/// `rl train --resume`: 4 epochs in one run equal 2 epochs, a checkpoint and `--resume` to 4 (same
-/// policy file bit for bit, same metrics rows but for the clock), with two envs mid-episode at
-/// the checkpoint and observation normalisation on (small networks and epochs: mechanics only).
-fn check_resume(algo: &str) {
-    let tmp = std::env::temp_dir().join(format!("rl-onpolicy-resume-{algo}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).unwrap();
-    let cfg = tmp.join("cfg.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "env = \"InvertedPendulum-v4\"\nseed = 3\nenvs = 2\neval_every = 400\neval_episodes = 2\nthreads = 1\n\
-             [{algo}]\nsteps_per_epoch = 400\nhidden = [32, 32]\nnormalize_obs = true\ntrain_v_iters = 10\n"
-        ),
-    )
-    .unwrap();
-    let (whole, split) = (tmp.join("whole"), tmp.join("split"));
-    let c = cfg.to_str().unwrap();
-    rl_bin(&["train", "--config", c, "--algo", algo, "--steps", "1600", "--out", whole.to_str().unwrap(), "--quiet"]);
-    rl_bin(&["train", "--config", c, "--algo", algo, "--steps", "800", "--out", split.to_str().unwrap(), "--quiet"]);
-    assert!(split.join("checkpoint/learner.safetensors").is_file() && split.join("checkpoint/state.json").is_file());
-    rl_bin(&["train", "--resume", split.to_str().unwrap(), "--steps", "1600", "--quiet"]);
-    assert_eq!(rows(&whole).len(), 4, "one evaluation per epoch");
-    assert_eq!(rows(&split), rows(&whole), "{algo}: metrics after the resume differ");
-    let load = |d: &Path| rl::export::ExportedPolicy::load(&d.join("policy.safetensors")).unwrap();
-    let (a, b) = (load(&whole), load(&split));
-    assert!(a.layers == b.layers, "{algo}: the resumed run's policy differs from the uninterrupted run's");
-    assert_eq!((&a.obs_mean, &a.obs_std), (&b.obs_mean, &b.obs_std), "{algo}: normalisers differ");
-    let _ = std::fs::remove_dir_all(&tmp);
-}
-
-#[test]
-fn ppo_resume_takes_the_same_next_steps() {
-    check_resume("ppo");
-}
-
-#[test]
-fn trpo_resume_takes_the_same_next_steps() {
-    check_resume("trpo");
 }
 
 /// The export of a run with observation normalisation: `squash = "clip"` in the file's metadata,

@@ -1,6 +1,7 @@
 //! `rl train --resume DIR`: a run stopped at a checkpoint and resumed takes the same next steps
 //! as the run that was never stopped (same policy file bit for bit, same metrics rows but for the
-//! clock), for both algorithms and with two vectorised envs mid-episode at the checkpoint.
+//! clock), for every algorithm (on-policy ones checkpoint at epoch boundaries), with two
+//! vectorised envs mid-episode at the checkpoint.
 
 use std::path::Path;
 use std::process::Command;
@@ -75,6 +76,47 @@ fn td3_resume_takes_the_same_next_steps() {
 #[test]
 fn ddpg_resume_takes_the_same_next_steps() {
     check("ddpg");
+}
+
+/// `rl train --resume`: 4 epochs in one run equal 2 epochs, a checkpoint and `--resume` to 4 (same
+/// policy file bit for bit, same metrics rows but for the clock), with two envs mid-episode at
+/// the checkpoint and observation normalisation on (small networks and epochs: mechanics only).
+fn check_on_policy(algo: &str) {
+    let tmp = std::env::temp_dir().join(format!("rl-onpolicy-resume-{algo}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    let cfg = tmp.join("cfg.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "env = \"InvertedPendulum-v4\"\nseed = 3\nenvs = 2\neval_every = 400\neval_episodes = 2\nthreads = 1\n\
+             [{algo}]\nsteps_per_epoch = 400\nhidden = [32, 32]\nnormalize_obs = true\ntrain_v_iters = 10\n"
+        ),
+    )
+    .unwrap();
+    let (whole, split) = (tmp.join("whole"), tmp.join("split"));
+    let c = cfg.to_str().unwrap();
+    ok(&["train", "--config", c, "--algo", algo, "--steps", "1600", "--out", whole.to_str().unwrap(), "--quiet"]);
+    ok(&["train", "--config", c, "--algo", algo, "--steps", "800", "--out", split.to_str().unwrap(), "--quiet"]);
+    assert!(split.join("checkpoint/learner.safetensors").is_file() && split.join("checkpoint/state.json").is_file());
+    ok(&["train", "--resume", split.to_str().unwrap(), "--steps", "1600", "--quiet"]);
+    assert_eq!(rows(&whole).len(), 4, "one evaluation per epoch");
+    assert_eq!(rows(&split), rows(&whole), "{algo}: metrics after the resume differ");
+    let load = |d: &Path| rl::export::ExportedPolicy::load(&d.join("policy.safetensors")).unwrap();
+    let (a, b) = (load(&whole), load(&split));
+    assert!(a.layers == b.layers, "{algo}: the resumed run's policy differs from the uninterrupted run's");
+    assert_eq!((&a.obs_mean, &a.obs_std), (&b.obs_mean, &b.obs_std), "{algo}: normalisers differ");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn ppo_resume_takes_the_same_next_steps() {
+    check_on_policy("ppo");
+}
+
+#[test]
+fn trpo_resume_takes_the_same_next_steps() {
+    check_on_policy("trpo");
 }
 
 #[test]

@@ -97,7 +97,6 @@ pub struct Otr {
     pub critics: TwinQ,
     /// The last w estimates C_k (eq. 29).
     pub c_window: VecDeque<f32>,
-    obs_dim: usize,
     pw: PolicyWorkspace,
     qws: [MlpWorkspace; 2],
     qeval: QEvalWorkspace,
@@ -132,7 +131,6 @@ impl Otr {
             q1: vec![0.0; b * n],
             logp: vec![0.0; b * n],
             c_window: VecDeque::with_capacity(cfg.window + 1),
-            obs_dim,
             cfg,
             policy,
             critics,
@@ -223,7 +221,6 @@ impl Otr {
         let mean_log_std = self.policy.mean_log_std(&self.pw, b);
         self.policy.backward(&mut self.pw, b);
         self.policy.apply_gradients();
-        let _ = self.obs_dim;
         UpdateStats { q_loss, pi_loss, scale: c, mean_log_std, mean_q }
     }
 }
