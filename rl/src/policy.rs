@@ -59,6 +59,9 @@ pub struct SquashedGaussian {
     pub act_dim: usize,
     pub net_opt: Adam,
     pub log_std_opt: Adam,
+    /// Floor of the log-std (both parameterisations): LOG_STD_MIN by default. A higher floor is
+    /// a counterweight to the collapse of the spread under updates with no entropy term.
+    pub log_std_min: f32,
 }
 
 /// Per-batch buffers of a policy evaluation.
@@ -109,7 +112,18 @@ impl SquashedGaussian {
             act_dim,
             net_opt: Adam::new(n, AdamConfig::with_lr(lr)),
             log_std_opt: Adam::new(act_dim, AdamConfig::with_lr(lr)),
+            log_std_min: LOG_STD_MIN,
         }
+    }
+
+    /// The same policy with its log-std floored at `min` (projected after each step for the
+    /// vector, clamped like the upper bound for the head).
+    pub fn with_log_std_min(mut self, min: f32) -> Self {
+        self.log_std_min = min;
+        if let LogStd::StateIndependent { .. } = self.log_std_mode {
+            self.log_std.iter_mut().for_each(|x| *x = x.max(min));
+        }
+        self
     }
 
     pub fn workspace(&self, max_rows: usize) -> PolicyWorkspace {
@@ -137,8 +151,8 @@ impl SquashedGaussian {
                     LogStd::StateDependent => {
                         pw.mu[k] = out[r * 2 * a + i];
                         let ls = out[r * 2 * a + a + i];
-                        pw.inside[k] = (LOG_STD_MIN..=LOG_STD_MAX).contains(&ls);
-                        pw.log_sigma[k] = ls.clamp(LOG_STD_MIN, LOG_STD_MAX);
+                        pw.inside[k] = (self.log_std_min..=LOG_STD_MAX).contains(&ls);
+                        pw.log_sigma[k] = ls.clamp(self.log_std_min, LOG_STD_MAX);
                     }
                     LogStd::StateIndependent { .. } => {
                         pw.mu[k] = out[r * a + i];
@@ -284,6 +298,8 @@ impl SquashedGaussian {
         self.net_opt.step(p, g);
         if let LogStd::StateIndependent { .. } = self.log_std_mode {
             self.log_std_opt.step(&mut self.log_std, &self.log_std_grad);
+            let min = self.log_std_min;
+            self.log_std.iter_mut().for_each(|x| *x = x.max(min));
         }
     }
 
@@ -330,6 +346,31 @@ mod tests {
             total += (p.log_prob(&mu, &ls, &[eps]) as f64).exp() * 5.0 / n as f64;
         }
         assert!((total - 1.0).abs() < 2e-3, "integral {total}");
+    }
+
+    /// A gradient that always shrinks the spread drives it to the floor and no further, in both
+    /// parameterisations; without gradient blocked there the head would keep moving below it.
+    #[test]
+    fn log_std_floor_holds_under_a_shrinking_gradient() {
+        for mode in [LogStd::StateIndependent { init: -0.5 }, LogStd::StateDependent] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+            let mut p =
+                SquashedGaussian::new(2, &[8], &[-1.0, -1.0], &[1.0, 1.0], mode, 0.05, &mut rng).with_log_std_min(-1.0);
+            let mut pw = p.workspace(4);
+            let obs = [0.3f32, -0.2, 0.1, 0.5, -0.4, 0.0, 0.2, 0.2];
+            for _ in 0..400 {
+                p.dist(&mut pw, &obs);
+                pw.d_mu[..8].iter_mut().for_each(|g| *g = 0.0);
+                // dL/dlog sigma > 0: descent lowers the log-std.
+                pw.d_log_sigma[..8].iter_mut().for_each(|g| *g = 1.0);
+                p.backward(&mut pw, 4);
+                p.apply_gradients();
+            }
+            p.dist(&mut pw, &obs);
+            for &ls in &pw.log_sigma[..8] {
+                assert!((ls - -1.0).abs() < 1e-6, "{mode:?}: log-std {ls} not at the floor -1");
+            }
+        }
     }
 
     fn erf(x: f64) -> f64 {

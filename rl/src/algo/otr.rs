@@ -46,6 +46,10 @@ pub struct OtrConfig {
     pub log_std: String,
     /// Initial value of the log-std vector.
     pub log_std_init: f32,
+    /// Floor of the log-std. The paper's update has no entropy term and nothing holds the spread
+    /// in place (it collapses on Hopper: see results/README.md); -20 is SAC's clamp, i.e. no floor
+    /// in practice. A floor such as -2 keeps exploration noise sigma >= 0.135 before the tanh.
+    pub log_std_min: f32,
     /// The author's code adds -log pi * (1 - gamma)^4 to the advantage (an entropy-like counterweight).
     pub logp_advantage_term: bool,
     /// Which critic estimates the advantage of eq. (24): "min" (the smaller of the twins, as in the
@@ -66,6 +70,7 @@ impl Default for OtrConfig {
             hidden: vec![256, 256],
             log_std: "state".into(),
             log_std_init: -0.5,
+            log_std_min: crate::policy::LOG_STD_MIN,
             logp_advantage_term: false,
             advantage_q: "min".into(),
         }
@@ -75,6 +80,19 @@ impl Default for OtrConfig {
 impl OtrConfig {
     pub fn validate(&self) -> Result<(), String> {
         self.log_std_mode()?;
+        if !(self.log_std_min.is_finite() && self.log_std_min < crate::policy::LOG_STD_MAX) {
+            return Err(format!(
+                "otr.log_std_min must be finite and below {}, not {}",
+                crate::policy::LOG_STD_MAX,
+                self.log_std_min
+            ));
+        }
+        if self.log_std == "vector" && self.log_std_init < self.log_std_min {
+            return Err(format!(
+                "otr.log_std_init ({}) is below otr.log_std_min ({})",
+                self.log_std_init, self.log_std_min
+            ));
+        }
         if !["min", "q1"].contains(&self.advantage_q.as_str()) {
             return Err(format!("otr.advantage_q must be \"min\" or \"q1\", not \"{}\"", self.advantage_q));
         }
@@ -114,7 +132,8 @@ pub struct Otr {
 impl Otr {
     pub fn new(cfg: OtrConfig, obs_dim: usize, low: &[f64], high: &[f64], rng: &mut impl Rng) -> Result<Self, String> {
         let act_dim = low.len();
-        let policy = SquashedGaussian::new(obs_dim, &cfg.hidden, low, high, cfg.log_std_mode()?, cfg.lr_pi, rng);
+        let policy = SquashedGaussian::new(obs_dim, &cfg.hidden, low, high, cfg.log_std_mode()?, cfg.lr_pi, rng)
+            .with_log_std_min(cfg.log_std_min);
         let critics = TwinQ::new(obs_dim, act_dim, &cfg.hidden, cfg.lr_q, rng);
         let (b, n) = (cfg.batch_size, cfg.n_action_samples);
         Ok(Otr {
