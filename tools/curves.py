@@ -2,9 +2,11 @@
 
   python tools/curves.py RUN_DIR [RUN_DIR ...] [--every 50000]
 
-Each RUN_DIR holds a metrics.csv; runs are grouped by the algo and env of their config.toml, and
-every `--every` steps the table shows the evaluation mean return (mean over the group's seeds, with
-the per-seed values) at the last evaluation at or before that step.
+Each RUN_DIR holds a metrics.csv; runs are grouped by env (from config.toml) and by their
+directory name without its `-s<seed>` part (`otr-vector-s1` and `otr-vector-s2` form the group
+`otr-vector`), and every `--every` steps the table shows the evaluation mean return (mean over the
+group's seeds, with the per-seed values) at the last evaluation at or before that step; a run that
+stopped before a step is left out there. `best` is the best evaluation of each run.
 """
 
 import argparse
@@ -23,7 +25,10 @@ def read_run(d):
     with open(os.path.join(d, "metrics.csv")) as f:
         rows = [(int(r["step"]), float(r["eval_mean"]), float(r["log_std"]) if r["log_std"] not in ("", "NaN") else None)
                 for r in csv.DictReader(f)]
-    return (algo, env), seed, rows
+    variant = re.sub(r"-s\d+", "", os.path.basename(os.path.normpath(d)), count=1)
+    if not variant.startswith(algo):
+        variant = f"{algo} ({variant})"
+    return (variant, env), seed, rows
 
 
 def at(rows, step):
@@ -42,8 +47,8 @@ def main():
         groups[key].append((seed, rows))
     last = max(r[0] for g in groups.values() for _, rows in g for r in rows[-1:])
     steps = list(range(a.every, last + a.every, a.every))
-    print("| algo | env | seeds | " + " | ".join(f"{s // 1000}k" for s in steps) + " |")
-    print("| --- | --- | --- |" + " --- |" * len(steps))
+    print("| run | env | seeds | " + " | ".join(f"{s // 1000}k" for s in steps) + " | best |")
+    print("| --- | --- | --- |" + " --- |" * (len(steps) + 1))
     for (algo, env), runs in sorted(groups.items()):
         cells = []
         for s in steps:
@@ -54,6 +59,8 @@ def main():
                 continue
             mean = sum(v[1] for v in vals) / len(vals)
             cells.append(f"{mean:.0f} ({', '.join(f'{v[1]:.0f}' for v in vals)})")
+        best = [max(r[1] for r in rows) for _, rows in runs if rows]
+        cells.append(f"{sum(best) / len(best):.0f} ({', '.join(f'{b:.0f}' for b in best)})" if best else "-")
         seeds = ",".join(seed for seed, _ in runs)
         print(f"| {algo} | {env} | {seeds} | " + " | ".join(cells) + " |")
 

@@ -1,7 +1,5 @@
 //! The Gymnasium-style env API shared by every task.
 
-use std::collections::BTreeMap;
-
 /// A box of per-coordinate bounds (Gymnasium's `Box` space).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BoxSpace {
@@ -19,9 +17,9 @@ impl BoxSpace {
 }
 
 /// Extra per-step values (Gymnasium's `info` dict): named numbers and the instability flag.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Info {
-    pub values: BTreeMap<&'static str, f64>,
+    pub values: InfoValues,
     /// Set when the simulation became unstable (non-finite or unphysically large state): the
     /// episode is terminated and the state rolled back to the last finite one.
     pub unstable: bool,
@@ -29,10 +27,66 @@ pub struct Info {
 
 impl Info {
     pub fn get(&self, key: &str) -> Option<f64> {
-        self.values.get(key).copied()
+        self.values.get(key)
     }
     pub fn set(&mut self, key: &'static str, v: f64) {
-        self.values.insert(key, v);
+        self.values.set(key, v);
+    }
+}
+
+/// Most named values an [`Info`] holds (Humanoid's step sets the most).
+pub const INFO_CAPACITY: usize = 24;
+
+/// A small map from names to numbers kept inline, sorted by name: a step fills one without
+/// touching the heap, and a vectorised env overwrites its per-instance infos in place (a map on
+/// the heap would be allocated on one worker thread and freed on another every step).
+#[derive(Debug, Clone, Copy)]
+pub struct InfoValues {
+    entries: [(&'static str, f64); INFO_CAPACITY],
+    len: usize,
+}
+
+impl Default for InfoValues {
+    fn default() -> Self {
+        InfoValues { entries: [("", 0.0); INFO_CAPACITY], len: 0 }
+    }
+}
+
+impl PartialEq for InfoValues {
+    fn eq(&self, other: &Self) -> bool {
+        self.len == other.len && self.iter().zip(other.iter()).all(|(a, b)| a == b)
+    }
+}
+
+impl InfoValues {
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    pub fn get(&self, key: &str) -> Option<f64> {
+        self.entries[..self.len].binary_search_by(|(k, _)| (*k).cmp(key)).ok().map(|i| self.entries[i].1)
+    }
+    /// Insert or overwrite `key`.
+    ///
+    /// # Panics
+    /// When a new key would exceed [`INFO_CAPACITY`] (a task defining more values than the
+    /// capacity allows: raise it).
+    pub fn set(&mut self, key: &'static str, v: f64) {
+        match self.entries[..self.len].binary_search_by(|(k, _)| (*k).cmp(key)) {
+            Ok(i) => self.entries[i].1 = v,
+            Err(i) => {
+                assert!(self.len < INFO_CAPACITY, "info holds {INFO_CAPACITY} values already, cannot add '{key}'");
+                self.entries.copy_within(i..self.len, i + 1);
+                self.entries[i] = (key, v);
+                self.len += 1;
+            }
+        }
+    }
+    /// (name, value) pairs in name order.
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, f64)> + '_ {
+        self.entries[..self.len].iter().copied()
     }
 }
 
@@ -171,4 +225,42 @@ pub fn check_action(action: &[f64], want: usize) -> Result<(), EnvError> {
         return Err(EnvError::ActionNotFinite { index, value });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn info_values_keep_name_order_and_overwrite() {
+        let mut v = InfoValues::default();
+        assert!(v.is_empty());
+        for (k, x) in [("x_velocity", 1.0), ("reward_ctrl", -2.0), ("x_position", 3.0), ("reward_ctrl", -4.0)] {
+            v.set(k, x);
+        }
+        assert_eq!(v.len(), 3);
+        assert_eq!(v.iter().collect::<Vec<_>>(), [("reward_ctrl", -4.0), ("x_position", 3.0), ("x_velocity", 1.0)]);
+        assert_eq!(v.get("x_position"), Some(3.0));
+        assert_eq!(v.get("z"), None);
+        let mut w = InfoValues::default();
+        w.set("x_velocity", 1.0);
+        w.set("x_position", 3.0);
+        w.set("reward_ctrl", -4.0);
+        assert_eq!(v, w, "equality does not depend on insertion order");
+        w.set("reward_ctrl", 0.0);
+        assert_ne!(v, w);
+    }
+
+    #[test]
+    #[should_panic(expected = "cannot add")]
+    fn info_values_refuse_to_exceed_their_capacity() {
+        const NAMES: [&str; INFO_CAPACITY + 1] = [
+            "a", "b", "c", "d", "e", "f", "g", "h", "i", "j", "k", "l", "m", "n", "o", "p", "q", "r", "s", "t", "u",
+            "v", "w", "x", "y",
+        ];
+        let mut v = InfoValues::default();
+        for n in NAMES {
+            v.set(n, 0.0);
+        }
+    }
 }
