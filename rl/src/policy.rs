@@ -22,6 +22,9 @@ pub enum LogStd {
     StateDependent,
     /// One learned vector, initialised at `init`.
     StateIndependent { init: f32 },
+    /// One constant vector, never updated: the spread the learner explores with is the user's
+    /// choice, and the update moves only the mean.
+    Fixed { value: f32 },
     /// No spread: the deterministic tanh policy of DDPG and TD3, which is this family's squashed
     /// mean (the network has only the mean head; `log_sigma` reads as LOG_STD_MIN and is ignored).
     Deterministic,
@@ -91,7 +94,7 @@ impl SquashedGaussian {
         let act_dim = low.len();
         let heads = match log_std {
             LogStd::StateDependent => 2 * act_dim,
-            LogStd::StateIndependent { .. } | LogStd::Deterministic => act_dim,
+            LogStd::StateIndependent { .. } | LogStd::Fixed { .. } | LogStd::Deterministic => act_dim,
         };
         let mut sizes = vec![obs_dim];
         sizes.extend_from_slice(hidden);
@@ -99,6 +102,7 @@ impl SquashedGaussian {
         let net = Mlp::new(&sizes, Activation::Relu, Activation::Identity, rng);
         let init = match log_std {
             LogStd::StateIndependent { init } => init,
+            LogStd::Fixed { value } => value,
             LogStd::StateDependent | LogStd::Deterministic => 0.0,
         };
         let n = net.n_params();
@@ -154,7 +158,7 @@ impl SquashedGaussian {
                         pw.inside[k] = (self.log_std_min..=LOG_STD_MAX).contains(&ls);
                         pw.log_sigma[k] = ls.clamp(self.log_std_min, LOG_STD_MAX);
                     }
-                    LogStd::StateIndependent { .. } => {
+                    LogStd::StateIndependent { .. } | LogStd::Fixed { .. } => {
                         pw.mu[k] = out[r * a + i];
                         pw.log_sigma[k] = self.log_std[i];
                         pw.inside[k] = true;
@@ -285,7 +289,7 @@ impl SquashedGaussian {
                         pw.d_out[r * heads + i] = pw.d_mu[k];
                         self.log_std_grad[i] += pw.d_log_sigma[k];
                     }
-                    LogStd::Deterministic => pw.d_out[r * heads + i] = pw.d_mu[k],
+                    LogStd::Fixed { .. } | LogStd::Deterministic => pw.d_out[r * heads + i] = pw.d_mu[k],
                 }
             }
         }
@@ -371,6 +375,27 @@ mod tests {
                 assert!((ls - -1.0).abs() < 1e-6, "{mode:?}: log-std {ls} not at the floor -1");
             }
         }
+    }
+
+    /// A fixed log-std stays where it was put while the mean still learns.
+    #[test]
+    fn fixed_log_std_does_not_move() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut p = SquashedGaussian::new(2, &[8], &[-1.0], &[1.0], LogStd::Fixed { value: -0.7 }, 0.05, &mut rng);
+        let mut pw = p.workspace(2);
+        let obs = [0.3f32, -0.2, 0.1, 0.5];
+        p.dist(&mut pw, &obs);
+        let mu0 = pw.mu[0];
+        for _ in 0..50 {
+            p.dist(&mut pw, &obs);
+            pw.d_mu[..2].iter_mut().for_each(|g| *g = 1.0);
+            pw.d_log_sigma[..2].iter_mut().for_each(|g| *g = 1.0);
+            p.backward(&mut pw, 2);
+            p.apply_gradients();
+        }
+        p.dist(&mut pw, &obs);
+        assert_eq!(&pw.log_sigma[..2], &[-0.7, -0.7]);
+        assert!(pw.mu[0] < mu0 - 0.1, "the mean should descend: {mu0} -> {}", pw.mu[0]);
     }
 
     fn erf(x: f64) -> f64 {

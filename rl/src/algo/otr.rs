@@ -42,9 +42,10 @@ pub struct OtrConfig {
     pub window: usize,
     /// Hidden layer sizes of all networks.
     pub hidden: Vec<usize>,
-    /// "state" (a log-std head, clamped to [-20, 2]) or "vector" (one learned vector, the author's code).
+    /// "state" (a log-std head, clamped to [log_std_min, 2]), "vector" (one learned vector, the
+    /// author's code) or "fixed" (a constant log_std_init: only the mean learns).
     pub log_std: String,
-    /// Initial value of the log-std vector.
+    /// Initial value of the log-std vector (its constant value when "fixed").
     pub log_std_init: f32,
     /// Floor of the log-std. The paper's update has no entropy term and nothing holds the spread
     /// in place (it collapses on Hopper: see results/README.md); -20 is SAC's clamp, i.e. no floor
@@ -87,7 +88,7 @@ impl OtrConfig {
                 self.log_std_min
             ));
         }
-        if self.log_std == "vector" && self.log_std_init < self.log_std_min {
+        if self.log_std != "state" && self.log_std_init < self.log_std_min {
             return Err(format!(
                 "otr.log_std_init ({}) is below otr.log_std_min ({})",
                 self.log_std_init, self.log_std_min
@@ -103,7 +104,8 @@ impl OtrConfig {
         match self.log_std.as_str() {
             "state" => Ok(LogStd::StateDependent),
             "vector" => Ok(LogStd::StateIndependent { init: self.log_std_init }),
-            other => Err(format!("otr.log_std must be \"state\" or \"vector\", not \"{other}\"")),
+            "fixed" => Ok(LogStd::Fixed { value: self.log_std_init }),
+            other => Err(format!("otr.log_std must be \"state\", \"vector\" or \"fixed\", not \"{other}\"")),
         }
     }
 }
