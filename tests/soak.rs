@@ -116,7 +116,7 @@ fn soak(id: &str, steps: usize, seed: u64) -> Stats {
         assert_finite(id, "obs", t, &s.obs, dim);
         let ok = |v: f64| if huge { !v.is_nan() } else { v.is_finite() };
         assert!(ok(s.reward), "{id}: step {t}: reward {} (action {action:?})", s.reward);
-        for (k, &v) in &s.info.values {
+        for (k, v) in s.info.values.iter() {
             assert!(ok(v), "{id}: step {t}: info[{k}] = {v} (action {action:?})");
         }
         stats.unstable += usize::from(s.info.unstable);
