@@ -124,10 +124,16 @@ impl SquashedGaussian {
     /// vector, clamped like the upper bound for the head).
     pub fn with_log_std_min(mut self, min: f32) -> Self {
         self.log_std_min = min;
+        self.floor_log_std_vector();
+        self
+    }
+
+    /// Project the learned log-std vector onto [log_std_min, inf) (the head is clamped in `dist`).
+    fn floor_log_std_vector(&mut self) {
         if let LogStd::StateIndependent { .. } = self.log_std_mode {
+            let min = self.log_std_min;
             self.log_std.iter_mut().for_each(|x| *x = x.max(min));
         }
-        self
     }
 
     pub fn workspace(&self, max_rows: usize) -> PolicyWorkspace {
@@ -302,9 +308,8 @@ impl SquashedGaussian {
         self.net_opt.step(p, g);
         if let LogStd::StateIndependent { .. } = self.log_std_mode {
             self.log_std_opt.step(&mut self.log_std, &self.log_std_grad);
-            let min = self.log_std_min;
-            self.log_std.iter_mut().for_each(|x| *x = x.max(min));
         }
+        self.floor_log_std_vector();
     }
 
     /// Mean log-std over a batch of the last `dist` (logged: nothing in the paper's update holds the spread in place).
@@ -352,6 +357,27 @@ mod tests {
         assert!((total - 1.0).abs() < 2e-3, "integral {total}");
     }
 
+    /// `steps` Adam steps of `p` on `obs` with the constant gradients dL/dmu = `d_mu` and
+    /// dL/dlog sigma = `d_log_sigma` on every row and coordinate.
+    fn descend(
+        p: &mut SquashedGaussian,
+        pw: &mut PolicyWorkspace,
+        obs: &[f32],
+        d_mu: f32,
+        d_log_sigma: f32,
+        steps: usize,
+    ) {
+        let rows = obs.len() / p.net.in_dim();
+        let n = rows * p.act_dim;
+        for _ in 0..steps {
+            p.dist(pw, obs);
+            pw.d_mu[..n].iter_mut().for_each(|g| *g = d_mu);
+            pw.d_log_sigma[..n].iter_mut().for_each(|g| *g = d_log_sigma);
+            p.backward(pw, rows);
+            p.apply_gradients();
+        }
+    }
+
     /// A gradient that always shrinks the spread drives it to the floor and no further, in both
     /// parameterisations; without gradient blocked there the head would keep moving below it.
     #[test]
@@ -362,14 +388,8 @@ mod tests {
                 SquashedGaussian::new(2, &[8], &[-1.0, -1.0], &[1.0, 1.0], mode, 0.05, &mut rng).with_log_std_min(-1.0);
             let mut pw = p.workspace(4);
             let obs = [0.3f32, -0.2, 0.1, 0.5, -0.4, 0.0, 0.2, 0.2];
-            for _ in 0..400 {
-                p.dist(&mut pw, &obs);
-                pw.d_mu[..8].iter_mut().for_each(|g| *g = 0.0);
-                // dL/dlog sigma > 0: descent lowers the log-std.
-                pw.d_log_sigma[..8].iter_mut().for_each(|g| *g = 1.0);
-                p.backward(&mut pw, 4);
-                p.apply_gradients();
-            }
+            // dL/dlog sigma > 0: descent lowers the log-std.
+            descend(&mut p, &mut pw, &obs, 0.0, 1.0, 400);
             p.dist(&mut pw, &obs);
             for &ls in &pw.log_sigma[..8] {
                 assert!((ls - -1.0).abs() < 1e-6, "{mode:?}: log-std {ls} not at the floor -1");
@@ -386,13 +406,7 @@ mod tests {
         let obs = [0.3f32, -0.2, 0.1, 0.5];
         p.dist(&mut pw, &obs);
         let mu0 = pw.mu[0];
-        for _ in 0..50 {
-            p.dist(&mut pw, &obs);
-            pw.d_mu[..2].iter_mut().for_each(|g| *g = 1.0);
-            pw.d_log_sigma[..2].iter_mut().for_each(|g| *g = 1.0);
-            p.backward(&mut pw, 2);
-            p.apply_gradients();
-        }
+        descend(&mut p, &mut pw, &obs, 1.0, 1.0, 50);
         p.dist(&mut pw, &obs);
         assert_eq!(&pw.log_sigma[..2], &[-0.7, -0.7]);
         assert!(pw.mu[0] < mu0 - 0.1, "the mean should descend: {mu0} -> {}", pw.mu[0]);

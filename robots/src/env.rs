@@ -40,7 +40,7 @@ pub const INFO_CAPACITY: usize = 24;
 /// A small map from names to numbers kept inline, sorted by name: a step fills one without
 /// touching the heap, and a vectorised env overwrites its per-instance infos in place (a map on
 /// the heap would be allocated on one worker thread and freed on another every step).
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct InfoValues {
     entries: [(&'static str, f64); INFO_CAPACITY],
     len: usize,
@@ -49,6 +49,12 @@ pub struct InfoValues {
 impl Default for InfoValues {
     fn default() -> Self {
         InfoValues { entries: [("", 0.0); INFO_CAPACITY], len: 0 }
+    }
+}
+
+impl std::fmt::Debug for InfoValues {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_map().entries(self.iter()).finish()
     }
 }
 
@@ -65,8 +71,12 @@ impl InfoValues {
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
+    /// Where `key` is (Ok) or would be inserted (Err) in the sorted entries.
+    fn find(&self, key: &str) -> Result<usize, usize> {
+        self.entries[..self.len].binary_search_by(|(k, _)| (*k).cmp(key))
+    }
     pub fn get(&self, key: &str) -> Option<f64> {
-        self.entries[..self.len].binary_search_by(|(k, _)| (*k).cmp(key)).ok().map(|i| self.entries[i].1)
+        self.find(key).ok().map(|i| self.entries[i].1)
     }
     /// Insert or overwrite `key`.
     ///
@@ -74,7 +84,7 @@ impl InfoValues {
     /// When a new key would exceed [`INFO_CAPACITY`] (a task defining more values than the
     /// capacity allows: raise it).
     pub fn set(&mut self, key: &'static str, v: f64) {
-        match self.entries[..self.len].binary_search_by(|(k, _)| (*k).cmp(key)) {
+        match self.find(key) {
             Ok(i) => self.entries[i].1 = v,
             Err(i) => {
                 assert!(self.len < INFO_CAPACITY, "info holds {INFO_CAPACITY} values already, cannot add '{key}'");
