@@ -1,10 +1,15 @@
 """Run our simulator and MuJoCo side by side on this machine and write BENCHMARKS.md.
 
-For each env id: `rl bench sim` (whole env steps, one thread; and K = 64 envs on all cores) and
-tools/bench_mujoco.py (time inside mj_step only), alternated `--repeats` times; the table gives
-medians and the ratio ours / MuJoCo. Needs a release build of `rl` (cargo build --release -p rl).
+For each env id: `rl bench sim` (whole env steps, one thread; and K = 64 envs on all cores),
+tools/bench_mujoco.py (time inside mj_step only), and, as the machine's own ceiling for parallel
+work, one single-threaded `rl bench sim` process per core run at the same time (their rates
+summed: nothing is shared between them but the machine), alternated `--repeats` times; the table
+gives medians and the ratios. Each measurement runs at least `--steps` env steps and is lengthened
+to last about `--seconds` (calibrated per id by a short first run), since a fraction of a second
+is too short to time on a shared machine. Needs a release build of `rl`
+(cargo build --release -p rl).
 
-Usage: python tools/bench_compare.py [--envs Hopper-v4,Hopper-v5] [--steps 100000] [--repeats 3]
+Usage: python tools/bench_compare.py [--envs Hopper-v4,Hopper-v5] [--steps 100000] [--seconds 3] [--repeats 3]
 """
 import argparse
 import json
@@ -21,10 +26,26 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 RL = os.path.join(ROOT, "target", "release", "rl")
 
 
+def ours_cmd(env_id, steps, envs=1, threads=1):
+    return [RL, "bench", "sim", "--env", env_id, "--steps", str(steps), "--envs", str(envs),
+            "--threads", str(threads), "--json"]
+
+
 def ours(env_id, steps, envs=1, threads=1):
-    out = subprocess.run([RL, "bench", "sim", "--env", env_id, "--steps", str(steps), "--envs", str(envs),
-                          "--threads", str(threads), "--json"], check=True, capture_output=True, text=True)
+    out = subprocess.run(ours_cmd(env_id, steps, envs, threads), check=True, capture_output=True, text=True)
     return json.loads(out.stdout)["env_steps_per_s"]
+
+
+def independent(env_id, steps, processes):
+    """Summed env steps/s of `processes` one-thread, one-env runs started together."""
+    procs = [subprocess.Popen(ours_cmd(env_id, steps), stdout=subprocess.PIPE, text=True) for _ in range(processes)]
+    total = 0.0
+    for p in procs:
+        out, _ = p.communicate()
+        if p.returncode != 0:
+            raise RuntimeError(f"rl bench sim --env {env_id} exited with {p.returncode}")
+        total += json.loads(out)["env_steps_per_s"]
+    return total
 
 
 def cpu_name():
@@ -41,33 +62,44 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--envs", default="Hopper-v4,Hopper-v5")
     ap.add_argument("--steps", type=int, default=100000)
+    ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default=os.path.join(ROOT, "BENCHMARKS.md"))
     a = ap.parse_args()
     cores = os.cpu_count()
     rows = []
     for env_id in a.envs.split(","):
-        o1, ok, mj = [], [], []
+        steps = max(a.steps, int(ours(env_id, 2000) * a.seconds))
+        o1, ok, mj, ind = [], [], [], []
         for _ in range(a.repeats):
-            o1.append(ours(env_id, a.steps))
+            o1.append(ours(env_id, steps))
             mj.append(bench(env_id, a.steps, 0)["env_steps_per_s"])
-            ok.append(ours(env_id, a.steps * 2, envs=64, threads=cores))
-        r = (env_id, statistics.median(o1), statistics.median(mj), statistics.median(ok))
+            ok.append(ours(env_id, steps * cores, envs=64, threads=cores))
+            ind.append(independent(env_id, steps, cores))
+        r = (env_id, steps, statistics.median(o1), statistics.median(mj), statistics.median(ok), statistics.median(ind))
         rows.append(r)
-        print(f"{env_id}: ours {r[1]:.0f}, mujoco {r[2]:.0f}, ratio {r[1] / r[2]:.2f}; 64 envs on {cores} threads {r[3]:.0f} ({r[3] / r[1]:.2f}x)", file=sys.stderr)
+        print(f"{env_id}: ours {r[2]:.0f}, mujoco {r[3]:.0f}, ratio {r[2] / r[3]:.2f}; 64 envs on {cores} threads {r[4]:.0f} "
+              f"({r[4] / r[2]:.2f}x); {cores} independent processes {r[5]:.0f} ({r[5] / r[2]:.2f}x)", file=sys.stderr)
     lines = [
         "# Benchmarks", "",
         "Simulator throughput, measured side by side in one run of `python tools/bench_compare.py "
-        f"--envs {a.envs} --steps {a.steps} --repeats {a.repeats}` (medians of the repeats).", "",
+        f"--envs {a.envs} --steps {a.steps} --seconds {a.seconds} --repeats {a.repeats}` (medians of the repeats; "
+        "N per id in the table, lengthened from `--steps` to last about `--seconds`).", "",
         f"Machine: {cpu_name()}, {cores} cores. MuJoCo side: {version_text()}.", "",
         "- **ours, 1 thread**: `rl bench sim --env ID --steps N` (whole env steps: physics, observation, reward; uniform random actions, reset on termination).",
-        "- **MuJoCo mj_step**: `tools/bench_mujoco.py ID --steps N` (time inside mj_step only; same actions and resets).",
-        f"- **ours, 64 envs**: `rl bench sim --env ID --steps 2N --envs 64 --threads {cores}`.", "",
-        f"| env | ours, 1 thread (env steps/s) | MuJoCo mj_step, 1 thread | ratio | ours, 64 envs on {cores} threads | vs 1 thread |",
-        "|---|---:|---:|---:|---:|---:|",
+        f"- **MuJoCo mj_step**: `tools/bench_mujoco.py ID --steps {a.steps}` (time inside mj_step only; same actions and resets; "
+        "the Python loop around mj_step is not timed, so this runs long enough at `--steps`).",
+        f"- **ours, 64 envs**: `rl bench sim --env ID --steps {cores}N --envs 64 --threads {cores}`.",
+        f"- **{cores} independent processes**: {cores} copies of the one-thread run started together, their "
+        "rates summed: what this machine's cores give to work that shares nothing, the ceiling for the "
+        "vectorised column.", "",
+        f"| env | N | ours, 1 thread (env steps/s) | MuJoCo mj_step, 1 thread | ratio | ours, 64 envs on {cores} threads "
+        f"| vs 1 thread | {cores} independent processes | vs 1 thread | 64 envs / independent |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for env_id, o1, mj, ok in rows:
-        lines.append(f"| {env_id} | {o1:,.0f} | {mj:,.0f} | {o1 / mj:.2f}x | {ok:,.0f} | {ok / o1:.2f}x |")
+    for env_id, steps, o1, mj, ok, ind in rows:
+        lines.append(f"| {env_id} | {steps:,} | {o1:,.0f} | {mj:,.0f} | {o1 / mj:.2f}x | {ok:,.0f} | {ok / o1:.2f}x "
+                     f"| {ind:,.0f} | {ind / o1:.2f}x | {ok / ind:.2f} |")
     with open(a.out, "w") as f:
         f.write("\n".join(lines) + "\n")
 
