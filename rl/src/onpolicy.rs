@@ -25,11 +25,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robots::VecEnv;
 use std::collections::VecDeque;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Instant;
 
 /// Format tag of an on-policy run's `checkpoint/state.json`.
 pub const ONPOLICY_CHECKPOINT_FORMAT: &str = "rl-onpolicy-checkpoint/1";
@@ -685,24 +683,11 @@ impl OnPolicyTrainer {
 
     fn run_loop(&mut self, opts: &RunOptions, stop: &AtomicBool) -> Result<RunSummary> {
         let cfg = self.core.cfg.clone();
-        let csv_path = self.out.join("metrics.csv");
-        let mut csv = std::fs::OpenOptions::new()
-            .append(true)
-            .open(&csv_path)
-            .with_context(|| format!("cannot open {}", csv_path.display()))?;
-        let bar = opts.progress.then(|| progress_bar(cfg.steps as u64));
-        if let Some(b) = &bar {
-            b.set_position(self.core.step.min(cfg.steps) as u64);
-        }
-        let t0 = Instant::now();
-        let mut last_fps_t = (Instant::now(), self.core.step);
+        let mut log =
+            crate::rundir::RunLog::open(&self.out, cfg.steps, self.core.step, self.wall_before, opts.progress)?;
         let mut interrupted = false;
         while self.core.step < cfg.steps {
-            let mut on_step = |s: usize| {
-                if let Some(b) = &bar {
-                    b.set_position(s.min(cfg.steps) as u64);
-                }
-            };
+            let mut on_step = |s: usize| log.set_position(s);
             match self.core.epoch(stop, &mut on_step)? {
                 Some(stats) => self.stats = stats,
                 None => interrupted = true,
@@ -713,25 +698,18 @@ impl OnPolicyTrainer {
                 let ev = self.core.evaluate(crate::rundir::eval_seed(cfg.seed, step))?;
                 (self.last_eval, self.last_eval_step) = (Some(ev), Some(step));
                 crate::rundir::save_policies(&self.out, &self.core.export(), ev.0, &mut self.best_eval)?;
-                let now = Instant::now();
-                let fps = (step - last_fps_t.1) as f64 / now.duration_since(last_fps_t.0).as_secs_f64().max(1e-9);
-                last_fps_t = (now, step);
-                let train_ret = crate::rundir::mean_or_nan(self.core.recent_returns.iter());
-                crate::rundir::MetricsRow {
+                let (wall_s, fps) = log.clocks(step);
+                let row = crate::rundir::MetricsRow {
                     step,
-                    wall_s: self.wall_before + t0.elapsed().as_secs_f64(),
+                    wall_s,
                     eval: ev,
                     stats: self.stats,
                     fps,
                     episodes: self.core.episodes,
-                    train_return: train_ret,
+                    train_return: crate::rundir::mean_or_nan(self.core.recent_returns.iter()),
                     bytes_per_transition: 0.0,
-                }
-                .write(&mut csv)?;
-                csv.flush()?;
-                if let Some(b) = &bar {
-                    b.set_message(format!("eval {:.1} ± {:.1} (best {:.1})", ev.0, ev.1, self.best_eval.unwrap()));
-                }
+                };
+                log.write(&row, self.best_eval)?;
                 crate::rundir::advance_past(&mut self.next_eval, step, cfg.eval_every);
                 if cfg.stop_at_return.is_some_and(|t| ev.0 >= t) {
                     break;
@@ -739,18 +717,15 @@ impl OnPolicyTrainer {
             }
             if step >= self.next_ckpt {
                 crate::rundir::advance_past(&mut self.next_ckpt, step, cfg.checkpoint_every);
-                self.write_checkpoint(self.wall_before + t0.elapsed().as_secs_f64())?;
+                self.write_checkpoint(log.wall_s())?;
             }
             if stop_now {
                 interrupted = true;
                 break;
             }
         }
-        self.write_checkpoint(self.wall_before + t0.elapsed().as_secs_f64())?;
-        self.wall_before += t0.elapsed().as_secs_f64();
-        if let Some(b) = bar {
-            b.finish();
-        }
+        self.write_checkpoint(log.wall_s())?;
+        self.wall_before = log.finish();
         Ok(RunSummary {
             steps: self.core.step,
             last_eval: self.last_eval,
@@ -797,15 +772,4 @@ impl OnPolicyTrainer {
 /// Train from scratch into `out`.
 pub fn run(cfg: &TrainConfig, out: &Path, opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
     OnPolicyTrainer::new(cfg, out)?.run(opts, stop)
-}
-
-fn progress_bar(total: u64) -> indicatif::ProgressBar {
-    let b = indicatif::ProgressBar::new(total);
-    b.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    b
 }

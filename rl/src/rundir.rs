@@ -164,3 +164,83 @@ pub fn mean_or_nan<'a>(xs: impl ExactSizeIterator<Item = &'a f64>) -> f64 {
         xs.sum::<f64>() / n as f64
     }
 }
+
+/// What a training loop writes as it goes: rows appended to `metrics.csv`, the progress bar
+/// (position, ETA and the last evaluation), and the two clocks of a row: wall seconds over the
+/// whole run (earlier sessions of a resumed run included) and env steps per second since the
+/// previous row.
+pub struct RunLog {
+    csv: std::fs::File,
+    bar: Option<indicatif::ProgressBar>,
+    total_steps: usize,
+    t0: std::time::Instant,
+    wall_before: f64,
+    last_row: (std::time::Instant, usize),
+}
+
+impl RunLog {
+    /// Append to `out/metrics.csv` (made by [`create`]) from `step`, after `wall_before` seconds
+    /// of earlier sessions; with a progress bar to `total_steps` if `progress`.
+    pub fn open(out: &Path, total_steps: usize, step: usize, wall_before: f64, progress: bool) -> Result<Self> {
+        let csv_path = out.join("metrics.csv");
+        let csv = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&csv_path)
+            .with_context(|| format!("cannot open {}", csv_path.display()))?;
+        let bar = progress.then(|| progress_bar(total_steps as u64));
+        let now = std::time::Instant::now();
+        let log = RunLog { csv, bar, total_steps, t0: now, wall_before, last_row: (now, step) };
+        log.set_position(step);
+        Ok(log)
+    }
+
+    pub fn set_position(&self, step: usize) {
+        if let Some(b) = &self.bar {
+            b.set_position(step.min(self.total_steps) as u64);
+        }
+    }
+
+    /// Wall seconds of the run so far, earlier sessions included.
+    pub fn wall_s(&self) -> f64 {
+        self.wall_before + self.t0.elapsed().as_secs_f64()
+    }
+
+    /// The wall time and the env steps per second since the previous row, for a row at `step`.
+    pub fn clocks(&mut self, step: usize) -> (f64, f64) {
+        let now = std::time::Instant::now();
+        let fps = (step - self.last_row.1) as f64 / now.duration_since(self.last_row.0).as_secs_f64().max(1e-9);
+        self.last_row = (now, step);
+        (self.wall_s(), fps)
+    }
+
+    /// Append `row` (flushed, so the file is current while the run goes on) and show its
+    /// evaluation and the best so far on the bar.
+    pub fn write(&mut self, row: &MetricsRow, best: Option<f64>) -> Result<()> {
+        row.write(&mut self.csv)?;
+        self.csv.flush()?;
+        if let Some(b) = &self.bar {
+            let best = best.unwrap_or(row.eval.0);
+            b.set_message(format!("eval {:.1} ± {:.1} (best {best:.1})", row.eval.0, row.eval.1));
+        }
+        Ok(())
+    }
+
+    /// Close the bar; the run's wall seconds so far.
+    pub fn finish(self) -> f64 {
+        if let Some(b) = &self.bar {
+            b.finish();
+        }
+        self.wall_s()
+    }
+}
+
+fn progress_bar(total: u64) -> indicatif::ProgressBar {
+    let b = indicatif::ProgressBar::new(total);
+    b.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    b
+}

@@ -12,11 +12,9 @@ use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robots::VecEnv;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Instant;
 
 /// Threads of the learner's pool: `threads` from the config, 0 meaning all cores.
 pub fn learner_threads(cfg: &TrainConfig) -> usize {
@@ -333,21 +331,11 @@ impl Trainer {
         let cfg = self.cfg.clone();
         let (k, od, ad) = (cfg.envs, self.venv.obs_dim(), self.venv.action_dim());
         let space = self.venv.action_space().clone();
-        let csv_path = self.out.join("metrics.csv");
-        let mut csv = std::fs::OpenOptions::new()
-            .append(true)
-            .open(&csv_path)
-            .with_context(|| format!("cannot open {}", csv_path.display()))?;
-        let bar = if opts.progress { Some(progress_bar(cfg.steps as u64)) } else { None };
-        if let Some(b) = &bar {
-            b.set_position(self.step.min(cfg.steps) as u64);
-        }
-        let t0 = Instant::now();
+        let mut log = crate::rundir::RunLog::open(&self.out, cfg.steps, self.step, self.wall_before, opts.progress)?;
         let mut obs32 = vec![0.0f32; k * od];
         let mut act32 = vec![0.0f32; k * ad];
         let mut act = vec![0.0f64; k * ad];
         let mut prev_obs = self.venv.obs().to_vec();
-        let mut last_fps_t = (Instant::now(), self.step);
         let mut interrupted = false;
         while self.step < cfg.steps {
             // Act: uniform random for start_steps, then the exploring policy.
@@ -404,9 +392,7 @@ impl Trainer {
                     self.stats = self.learner.update(&self.batch, &mut self.upd_rng);
                 }
             }
-            if let Some(b) = &bar {
-                b.set_position(self.step.min(cfg.steps) as u64);
-            }
+            log.set_position(self.step);
             let stop_now = stop.load(Ordering::SeqCst);
             let step = self.step;
             if step >= self.next_eval || step >= cfg.steps || stop_now {
@@ -419,25 +405,18 @@ impl Trainer {
                     ev.0,
                     &mut self.best_eval,
                 )?;
-                let now = Instant::now();
-                let fps = (step - last_fps_t.1) as f64 / now.duration_since(last_fps_t.0).as_secs_f64().max(1e-9);
-                last_fps_t = (now, step);
-                let train_ret = crate::rundir::mean_or_nan(self.recent_returns.iter());
-                crate::rundir::MetricsRow {
+                let (wall_s, fps) = log.clocks(step);
+                let row = crate::rundir::MetricsRow {
                     step,
-                    wall_s: self.wall_before + t0.elapsed().as_secs_f64(),
+                    wall_s,
                     eval: ev,
                     stats: self.stats,
                     fps,
                     episodes: self.episodes,
-                    train_return: train_ret,
+                    train_return: crate::rundir::mean_or_nan(self.recent_returns.iter()),
                     bytes_per_transition: self.buffer.bytes_per_transition(),
-                }
-                .write(&mut csv)?;
-                csv.flush()?;
-                if let Some(b) = &bar {
-                    b.set_message(format!("eval {:.1} ± {:.1} (best {:.1})", ev.0, ev.1, self.best_eval.unwrap()));
-                }
+                };
+                log.write(&row, self.best_eval)?;
                 crate::rundir::advance_past(&mut self.next_eval, step, cfg.eval_every);
                 if cfg.stop_at_return.is_some_and(|t| ev.0 >= t) {
                     break;
@@ -445,18 +424,15 @@ impl Trainer {
             }
             if step >= self.next_ckpt {
                 crate::rundir::advance_past(&mut self.next_ckpt, step, cfg.checkpoint_every);
-                self.write_checkpoint(self.wall_before + t0.elapsed().as_secs_f64())?;
+                self.write_checkpoint(log.wall_s())?;
             }
             if stop_now {
                 interrupted = true;
                 break;
             }
         }
-        self.write_checkpoint(self.wall_before + t0.elapsed().as_secs_f64())?;
-        self.wall_before += t0.elapsed().as_secs_f64();
-        if let Some(b) = bar {
-            b.finish();
-        }
+        self.write_checkpoint(log.wall_s())?;
+        self.wall_before = log.finish();
         Ok(RunSummary {
             steps: self.step,
             last_eval: self.last_eval,
@@ -503,17 +479,6 @@ impl Trainer {
 /// Train from scratch into `out`.
 pub fn run(cfg: &TrainConfig, out: &Path, opts: &RunOptions, stop: Arc<AtomicBool>) -> Result<RunSummary> {
     Trainer::new(cfg, out)?.run(opts, stop)
-}
-
-fn progress_bar(total: u64) -> indicatif::ProgressBar {
-    let b = indicatif::ProgressBar::new(total);
-    b.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    b
 }
 
 /// `runs/<date>-<algo>-<env>/`, made unique with a suffix if it exists.
