@@ -52,6 +52,12 @@ pub enum BenchCmd {
         /// A training configuration (TOML over the default) whose hyperparameters to use.
         #[arg(long)]
         config: Option<String>,
+        /// Time the updates from the last checkpoint of this `rl train` run (its algorithm, env,
+        /// configuration, networks, optimiser states and replay buffer; the run is only read)
+        /// instead of from fresh networks on random transitions: what a run costs per step once it
+        /// has trained (Adam's moments, dead units) can differ from its first updates.
+        #[arg(long, conflicts_with_all = ["config", "algo", "env"])]
+        run: Option<String>,
         #[arg(long)]
         json: bool,
     },
@@ -70,18 +76,26 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
             }
             Ok(())
         }
+        BenchCmd::Update { run: Some(run), updates, json, .. } => {
+            let (cfg, learner, buf) = rl::train::Trainer::checkpointed_learner(std::path::Path::new(&run))?;
+            update(cfg, learner, buf, updates, json)
+        }
         BenchCmd::Update { algo, env, epochs, config, json, .. } if rl::config::is_on_policy(&algo) => {
             update_on_policy(&algo, &env, epochs, config.as_deref(), json)
         }
         BenchCmd::Update { algo, env, updates, config, json, .. } => {
-            update(&algo, &env, updates, config.as_deref(), json)
+            let (cfg, learner, buf) = fresh_learner(&algo, &env, config.as_deref())?;
+            update(cfg, learner, buf, updates, json)
         }
     }
 }
 
-/// An update loop as in training: one env step (policy action) and one gradient step per
-/// iteration, on a buffer pre-filled with random transitions.
-fn update(algo: &str, env_id: &str, updates: usize, config: Option<&str>, as_json: bool) -> Result<()> {
+/// Fresh networks of `algo` on `env_id` and a buffer of 5000 random transitions.
+fn fresh_learner(
+    algo: &str,
+    env_id: &str,
+    config: Option<&str>,
+) -> Result<(rl::config::TrainConfig, rl::train::Learner, rl::buffer::ReplayBuffer)> {
     use rand::SeedableRng;
     let mut cfg = match config {
         Some(p) => rl::config::TrainConfig::from_file(p)?,
@@ -94,7 +108,7 @@ fn update(algo: &str, env_id: &str, updates: usize, config: Option<&str>, as_jso
     let space = env.action_space();
     let (od, ad) = (env.obs_dim(), env.action_dim());
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let mut learner = rl::train::Learner::new(&cfg, od, &space.low, &space.high, &mut rng)?;
+    let learner = rl::train::Learner::new(&cfg, od, &space.low, &space.high, &mut rng)?;
     let mut buf = rl::buffer::ReplayBuffer::new(100_000, 1, od, ad);
     let (mut obs, _) = env.reset(Some(0));
     for _ in 0..5000 {
@@ -104,6 +118,24 @@ fn update(algo: &str, env_id: &str, updates: usize, config: Option<&str>, as_jso
         buf.add(0, &obs, &a, s.reward, &s.obs, s.terminated, done)?;
         obs = if done { env.reset(None).0 } else { s.obs };
     }
+    Ok((cfg, learner, buf))
+}
+
+/// An update loop as in training: one env step (policy action, stored in the buffer) and one
+/// gradient step per iteration.
+fn update(
+    cfg: rl::config::TrainConfig,
+    mut learner: rl::train::Learner,
+    mut buf: rl::buffer::ReplayBuffer,
+    updates: usize,
+    as_json: bool,
+) -> Result<()> {
+    use rand::SeedableRng;
+    let (algo, env_id) = (cfg.algo.as_str(), cfg.env.as_str());
+    let mut env = robots::make(env_id, &cfg.env_kwargs)?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let (od, ad) = (env.obs_dim(), env.action_dim());
+    let (mut obs, _) = env.reset(Some(0));
     let mut batch = rl::buffer::Batch::new(learner.batch_size(), od, ad);
     let mut pw = learner.policy().workspace(1);
     let mut o32 = vec![0.0f32; od];
@@ -119,7 +151,9 @@ fn update(algo: &str, env_id: &str, updates: usize, config: Option<&str>, as_jso
         learner.explore(&mut pw, &o32, rng, &mut a32);
         let a: Vec<f64> = a32.iter().map(|&x| x as f64).collect();
         let s = env.step(&a)?;
-        *obs = if s.terminated || s.truncated { env.reset(None).0 } else { s.obs };
+        let done = s.terminated || s.truncated;
+        buf.add(0, obs, &a, s.reward, &s.obs, s.terminated, done)?;
+        *obs = if done { env.reset(None).0 } else { s.obs };
         buf.sample(rng, learner.batch_size(), &mut batch);
         learner.update(&batch, rng);
         Ok(())

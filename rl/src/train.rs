@@ -196,6 +196,22 @@ impl Checkpointed for Learner {
     }
 }
 
+/// Networks, targets and optimiser states from `dir/learner.safetensors` into `learner`.
+fn load_learner(dir: &Path, learner: &mut Learner) -> Result<()> {
+    let lpath = dir.join("learner.safetensors");
+    let store =
+        TensorStore::from_bytes(&std::fs::read(&lpath).with_context(|| format!("cannot read {}", lpath.display()))?)
+            .with_context(|| lpath.display().to_string())?;
+    learner.load("", &store).with_context(|| lpath.display().to_string())
+}
+
+/// The replay buffer of `dir/buffer.bin`.
+fn load_buffer(dir: &Path) -> Result<ReplayBuffer> {
+    let bpath = dir.join("buffer.bin");
+    let bytes = std::fs::read(&bpath).with_context(|| format!("cannot read {}", bpath.display()))?;
+    ReplayBuffer::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", bpath.display()))
+}
+
 /// A training run in progress: everything `rl train` holds between steps.
 pub struct Trainer {
     cfg: TrainConfig,
@@ -285,15 +301,8 @@ impl Trainer {
             );
         }
         let mut t = Trainer::build(&cfg, out)?;
-        let lpath = dir.join("learner.safetensors");
-        let store = TensorStore::from_bytes(
-            &std::fs::read(&lpath).with_context(|| format!("cannot read {}", lpath.display()))?,
-        )
-        .with_context(|| lpath.display().to_string())?;
-        t.learner.load("", &store).with_context(|| lpath.display().to_string())?;
-        let bpath = dir.join("buffer.bin");
-        let bytes = std::fs::read(&bpath).with_context(|| format!("cannot read {}", bpath.display()))?;
-        t.buffer = ReplayBuffer::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", bpath.display()))?;
+        load_learner(&dir, &mut t.learner)?;
+        t.buffer = load_buffer(&dir)?;
         t.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
         let rng = |r: &robots::RngState| r.to_rng().map_err(|e| anyhow::anyhow!("{}: {e}", state_path.display()));
         t.act_rng = rng(&st.act_rng)?;
@@ -314,6 +323,27 @@ impl Trainer {
 
     pub fn config(&self) -> &TrainConfig {
         &self.cfg
+    }
+
+    /// The learner and replay buffer of the last checkpoint in `out`, with the run's configuration,
+    /// for `rl bench update --run`: reads the run and changes nothing in it.
+    pub fn checkpointed_learner(out: &Path) -> Result<(TrainConfig, Learner, ReplayBuffer)> {
+        let cfg = crate::rundir::load_config(out, None)?;
+        if crate::config::is_on_policy(&cfg.algo) {
+            anyhow::bail!(
+                "{}: a {} run; only off-policy runs have a learner and replay buffer to time",
+                out.display(),
+                cfg.algo
+            );
+        }
+        let dir = crate::rundir::find_checkpoint(out)?;
+        let env = robots::make(&cfg.env, &cfg.env_kwargs)?;
+        let space = env.action_space();
+        let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0001);
+        let mut learner = Learner::new(&cfg, env.obs_dim(), &space.low, &space.high, &mut init_rng)?;
+        load_learner(&dir, &mut learner)?;
+        let buffer = load_buffer(&dir)?;
+        Ok((cfg, learner, buffer))
     }
 
     pub fn step(&self) -> usize {

@@ -504,6 +504,28 @@ fn adam_first_step_is_sign_times_lr() {
 }
 
 #[test]
+#[cfg(target_arch = "x86_64")]
+fn adam_moments_of_a_dead_unit_stay_normal() {
+    // One gradient, then zeros (a ReLU unit that died): m decays by beta1 a step. Without the
+    // flush it sinks into the subnormals and sticks at a few units of the smallest one, where
+    // every later step pays a microcode assist; with it m stops at ~1e-37, where
+    // (1 - beta1) * m would be subnormal and flushes to zero.
+    let mut p = [0.5f32, -0.25];
+    let mut adam = Adam::new(2, AdamConfig::default());
+    adam.step(&mut p, &[1.0, -1e-3]);
+    let after_one = p;
+    for _ in 0..1000 {
+        adam.step(&mut p, &[0.0, 0.0]);
+    }
+    let (m, v) = adam.moments();
+    let normal_or_zero = |x: &f32| *x == 0.0 || x.abs() >= f32::MIN_POSITIVE;
+    assert!(m.iter().all(normal_or_zero) && m.iter().all(|x| x.abs() < 1e-36), "first moments {m:?}");
+    assert!(v.iter().all(normal_or_zero), "second moments {v:?}");
+    // The parameters still moved along the decaying m as torch's Adam moves them.
+    assert!(p[0] < after_one[0] && p[1] > after_one[1]);
+}
+
+#[test]
 fn adam_matches_pytorch_formulas_over_steps() {
     let configs = [
         AdamConfig::default(),

@@ -48,6 +48,15 @@ fn check(algo: &str) {
     ok(&["train", "--config", c, "--algo", algo, "--steps", "1600", "--out", whole.to_str().unwrap(), "--quiet"]);
     ok(&["train", "--config", c, "--algo", algo, "--steps", "800", "--out", split.to_str().unwrap(), "--quiet"]);
     assert!(split.join("checkpoint/learner.safetensors").is_file() && split.join("checkpoint/buffer.bin").is_file());
+    // `rl bench update --run` times updates from that checkpoint and leaves the run as it was (the
+    // resume below would differ from `whole` otherwise).
+    let before = std::fs::read_to_string(split.join("metrics.csv")).unwrap();
+    let bench = rl(&["bench", "update", "--run", split.to_str().unwrap(), "--updates", "3", "--json"]);
+    assert!(bench.status.success(), "bench update --run: {}", String::from_utf8_lossy(&bench.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&bench.stdout).expect("one JSON object");
+    assert_eq!(v["algo"], algo);
+    assert!(v["updates_per_s"].as_f64().unwrap() > 0.0, "{v}");
+    assert_eq!(std::fs::read_to_string(split.join("metrics.csv")).unwrap(), before);
     ok(&["train", "--resume", split.to_str().unwrap(), "--steps", "1600", "--quiet"]);
     assert_eq!(rows(&split), rows(&whole), "{algo}: metrics after the resume differ");
     // The same weights bit for bit (the files' metadata maps are written in hash order).
@@ -99,6 +108,10 @@ fn check_on_policy(algo: &str) {
     ok(&["train", "--config", c, "--algo", algo, "--steps", "1600", "--out", whole.to_str().unwrap(), "--quiet"]);
     ok(&["train", "--config", c, "--algo", algo, "--steps", "800", "--out", split.to_str().unwrap(), "--quiet"]);
     assert!(split.join("checkpoint/learner.safetensors").is_file() && split.join("checkpoint/state.json").is_file());
+    // `rl bench update --run` times off-policy updates only, and says so.
+    let bench = rl(&["bench", "update", "--run", split.to_str().unwrap(), "--json"]);
+    let err = String::from_utf8_lossy(&bench.stderr);
+    assert!(!bench.status.success() && err.contains("off-policy") && err.contains("split"), "{err}");
     ok(&["train", "--resume", split.to_str().unwrap(), "--steps", "1600", "--quiet"]);
     assert_eq!(rows(&whole).len(), 4, "one evaluation per epoch");
     assert_eq!(rows(&split), rows(&whole), "{algo}: metrics after the resume differ");

@@ -1,6 +1,7 @@
 //! Adam with PyTorch's semantics (`torch.optim.Adam`, single-tensor path, `amsgrad = False`,
 //! `maximize = False`) over a flat parameter vector, and gradient clipping by global norm as
-//! `torch.nn.utils.clip_grad_norm_` does it.
+//! `torch.nn.utils.clip_grad_norm_` does it. The step runs with subnormals flushed to zero, as
+//! PyTorch's after `torch.set_flush_denormal(True)` ([`super::denormal`] says why).
 //!
 //! One step `t = 1, 2, ...` with gradient `g`:
 //! ```text
@@ -11,6 +12,8 @@
 //! denom     = sqrt(v) / sqrt(1 - beta2^t) + eps
 //! p   = p - step_size * m / denom
 //! ```
+
+use super::denormal::FlushDenormals;
 
 /// Hyperparameters; [`Default`] is `torch.optim.Adam`'s (lr 1e-3, betas (0.9, 0.999), eps 1e-8,
 /// no weight decay), with no gradient clipping.
@@ -92,6 +95,9 @@ impl Adam {
         let step_size = (c.lr as f64 / bias_correction1) as f32;
         let bias_correction2_sqrt = bias_correction2.sqrt() as f32;
         let (one_minus_beta1, one_minus_beta2) = (1.0 - c.beta1, 1.0 - c.beta2);
+        // Subnormal moments would cost a microcode assist per operation; flushing them moves no
+        // parameter (see `denormal`).
+        let _flush = FlushDenormals::new();
         for ((p, &g), (m, v)) in params.iter_mut().zip(grads).zip(self.m.iter_mut().zip(self.v.iter_mut())) {
             let mut g = match clip {
                 Some(coef) => g * coef,

@@ -9,6 +9,7 @@
 //! - [`split`] — the `[state, action]` first layer with the state part computed once per state;
 //! - [`mlp`] — [`Mlp`] (flat parameters and gradients) and its reusable [`MlpWorkspace`];
 //! - [`adam`] — [`Adam`] and gradient clipping; [`polyak`] — target-network averaging;
+//! - [`denormal`] — [`FlushDenormals`], the scope in which Adam's step runs;
 //! - `par` — row bands of the elementwise passes over rayon when `threads > 1`;
 //! - [`bench`] — [`bench_gflops`] for `rl bench nn`, [`bench_products`] per GEMM backend.
 //!
@@ -18,6 +19,7 @@
 pub mod activation;
 pub mod adam;
 pub mod bench;
+pub mod denormal;
 pub mod gemm;
 pub mod init;
 pub mod linear;
@@ -30,6 +32,7 @@ pub mod split;
 pub use activation::Activation;
 pub use adam::{clip_grad_norm, global_norm, Adam, AdamConfig};
 pub use bench::{bench_gflops, bench_products};
+pub use denormal::FlushDenormals;
 pub use gemm::{sgemm, Backend, GemmConfig, MatMut, MatRef};
 pub use init::{init_linear, linear_bound};
 pub use linear::{GradMode, Linear};
