@@ -6,9 +6,11 @@
       advantages from the critics on the B*N rows under no_grad, C from a window of 200, target
       ratios, the policy gradient of eq. (21), Adam lr 1e-3, Polyak 0.995; one Gymnasium
       Hopper-v4 env step per update, like ours.
-  python tools/bench_torch.py sac [--steps 2000]
+  python tools/bench_torch.py sac [--steps 2000] [--trained 1100] [--save DIR | --load DIR]
       Stable-Baselines3 SAC (256x256, batch 256, one gradient step per env step) on Gymnasium's
-      Hopper-v4: env steps per second once learning has started.
+      Hopper-v4: env steps per second once learning has started, or after --trained steps of
+      learning (--save keeps that state, --load times from it again: compare with
+      `rl bench update --run RUN` at a checkpoint of the same step).
   python tools/bench_torch.py compare [--rl target/release/rl]
       Both of the above and `rl bench update --json` for otr (min and q1) and sac, interleaved,
       printing the ratios (ours / PyTorch) as a Markdown table.
@@ -144,22 +146,37 @@ def bench_otr(updates=50, advantage_q="min", b=256, n=50, window=200, gamma=0.99
             "torch": torch.__version__, "threads": torch.get_num_threads()}
 
 
-def bench_sac(steps=2000):
+def bench_sac(steps=2000, trained=1100, save=None, load=None):
+    """SB3 SAC's env steps per second over `steps` steps (one gradient step each), timed after
+    `trained` steps of learning (1000 random, then one update per step), or after loading a model
+    and replay buffer that `save` wrote (a run trained once, timed several times)."""
     torch = torch_setup()
     import gymnasium as gym
+    import stable_baselines3
     from stable_baselines3 import SAC
 
     env = gym.make("Hopper-v4")
-    model = SAC("MlpPolicy", env, learning_starts=1000, batch_size=256, train_freq=1, gradient_steps=1,
-                policy_kwargs={"net_arch": [256, 256]}, seed=0, verbose=0, device="cpu")
-    model.learn(total_timesteps=1100)
+    if load:
+        model = SAC.load(os.path.join(load, "model"), env=env, device="cpu")
+        model.load_replay_buffer(os.path.join(load, "buffer"))
+        with open(os.path.join(load, "trained.json")) as f:
+            trained = json.load(f)["trained"]
+    else:
+        model = SAC("MlpPolicy", env, learning_starts=1000, batch_size=256, train_freq=1, gradient_steps=1,
+                    policy_kwargs={"net_arch": [256, 256]}, seed=0, verbose=0, device="cpu")
+        model.learn(total_timesteps=trained)
+        if save:
+            os.makedirs(save, exist_ok=True)
+            model.save(os.path.join(save, "model"))
+            model.save_replay_buffer(os.path.join(save, "buffer"))
+            with open(os.path.join(save, "trained.json"), "w") as f:
+                json.dump({"trained": trained}, f)
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
     secs = time.perf_counter() - t0
-    import stable_baselines3
 
-    return {"impl": "sb3", "algo": "sac", "env_steps_per_s": steps / secs, "sb3": stable_baselines3.__version__,
-            "torch": torch.__version__, "threads": torch.get_num_threads()}
+    return {"impl": "sb3", "algo": "sac", "env_steps_per_s": steps / secs, "trained_steps": trained,
+            "sb3": stable_baselines3.__version__, "torch": torch.__version__, "threads": torch.get_num_threads()}
 
 
 def rl_bench(rl, algo, advantage_q=None, updates=50):
@@ -200,6 +217,9 @@ def main():
     o.add_argument("--updates", type=int, default=50)
     s = sub.add_parser("sac")
     s.add_argument("--steps", type=int, default=2000)
+    s.add_argument("--trained", type=int, default=1100, help="env steps of learning before the timed ones")
+    s.add_argument("--save", help="write the trained model and replay buffer here (for --load)")
+    s.add_argument("--load", help="time from a model and buffer that --save wrote instead of training")
     c = sub.add_parser("compare")
     c.add_argument("--rl", default="target/release/rl")
     c.add_argument("--repeats", type=int, default=3)
@@ -207,7 +227,7 @@ def main():
     if a.cmd == "otr":
         print(json.dumps(bench_otr(a.updates, a.advantage_q)))
     elif a.cmd == "sac":
-        print(json.dumps(bench_sac(a.steps)))
+        print(json.dumps(bench_sac(a.steps, a.trained, a.save, a.load)))
     else:
         if not os.path.exists(a.rl):
             sys.exit(f"{a.rl}: build it first with cargo build --release -p rl")

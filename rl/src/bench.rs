@@ -58,6 +58,9 @@ pub enum BenchCmd {
         /// has trained (Adam's moments, dead units) can differ from its first updates.
         #[arg(long, conflicts_with_all = ["config", "algo", "env"])]
         run: Option<String>,
+        /// Learner threads, over the configuration's `threads` (0: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
         #[arg(long)]
         json: bool,
     },
@@ -76,15 +79,15 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
             }
             Ok(())
         }
-        BenchCmd::Update { run: Some(run), updates, json, .. } => {
-            let (cfg, learner, buf) = rl::train::Trainer::checkpointed_learner(std::path::Path::new(&run))?;
+        BenchCmd::Update { run: Some(run), updates, threads, json, .. } => {
+            let (cfg, learner, buf) = rl::train::Trainer::checkpointed_learner(std::path::Path::new(&run), threads)?;
             update(cfg, learner, buf, updates, json)
         }
-        BenchCmd::Update { algo, env, epochs, config, json, .. } if rl::config::is_on_policy(&algo) => {
-            update_on_policy(&algo, &env, epochs, config.as_deref(), json)
+        BenchCmd::Update { algo, env, epochs, config, threads, json, .. } if rl::config::is_on_policy(&algo) => {
+            update_on_policy(&algo, &env, epochs, config.as_deref(), threads, json)
         }
-        BenchCmd::Update { algo, env, updates, config, json, .. } => {
-            let (cfg, learner, buf) = fresh_learner(&algo, &env, config.as_deref())?;
+        BenchCmd::Update { algo, env, updates, config, threads, json, .. } => {
+            let (cfg, learner, buf) = fresh_learner(&algo, &env, config.as_deref(), threads)?;
             update(cfg, learner, buf, updates, json)
         }
     }
@@ -95,6 +98,7 @@ fn fresh_learner(
     algo: &str,
     env_id: &str,
     config: Option<&str>,
+    threads: Option<usize>,
 ) -> Result<(rl::config::TrainConfig, rl::train::Learner, rl::buffer::ReplayBuffer)> {
     use rand::SeedableRng;
     let mut cfg = match config {
@@ -103,6 +107,7 @@ fn fresh_learner(
     };
     cfg.env = env_id.to_string();
     cfg.algo = algo.to_string();
+    cfg.threads = threads.unwrap_or(cfg.threads);
     cfg.validate()?;
     let mut env = robots::make_default(env_id)?;
     let space = env.action_space();
@@ -173,9 +178,11 @@ fn update(
     })?;
     let ups = updates as f64 / secs;
     if as_json {
+        let (threads, buffered) = (rl::train::learner_threads(&cfg), buf.len());
         println!(
             "{}",
-            json!({"algo": algo, "env": env_id, "updates_per_s": ups, "env_steps_per_s": ups, "updates": updates, "seconds": secs})
+            json!({"algo": algo, "env": env_id, "updates_per_s": ups, "env_steps_per_s": ups, "updates": updates,
+                   "seconds": secs, "threads": threads, "buffer_transitions": buffered})
         );
     } else {
         println!("{algo} on {env_id}: {ups:.1} updates/s (one env step each)");
@@ -187,13 +194,21 @@ fn update(
 /// hyperparameters: steps_per_epoch env steps from the policy, then the policy update and the
 /// value iterations), timed after one warm-up epoch. `updates_per_s` is epochs (policy updates)
 /// per second; `env_steps_per_s` is epochs times steps_per_epoch per second.
-fn update_on_policy(algo: &str, env_id: &str, epochs: usize, config: Option<&str>, as_json: bool) -> Result<()> {
+fn update_on_policy(
+    algo: &str,
+    env_id: &str,
+    epochs: usize,
+    config: Option<&str>,
+    threads: Option<usize>,
+    as_json: bool,
+) -> Result<()> {
     let mut cfg = match config {
         Some(p) => rl::config::TrainConfig::from_file(p)?,
         None => rl::config::TrainConfig::default_config(),
     };
     cfg.env = env_id.to_string();
     cfg.algo = algo.to_string();
+    cfg.threads = threads.unwrap_or(cfg.threads);
     if epochs == 0 {
         bail!("--epochs must be positive");
     }

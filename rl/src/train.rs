@@ -327,8 +327,10 @@ impl Trainer {
 
     /// The learner and replay buffer of the last checkpoint in `out`, with the run's configuration,
     /// for `rl bench update --run`: reads the run and changes nothing in it.
-    pub fn checkpointed_learner(out: &Path) -> Result<(TrainConfig, Learner, ReplayBuffer)> {
-        let cfg = crate::rundir::load_config(out, None)?;
+    /// `threads` replaces the run's learner threads.
+    pub fn checkpointed_learner(out: &Path, threads: Option<usize>) -> Result<(TrainConfig, Learner, ReplayBuffer)> {
+        let mut cfg = crate::rundir::load_config(out, None)?;
+        cfg.threads = threads.unwrap_or(cfg.threads);
         if crate::config::is_on_policy(&cfg.algo) {
             anyhow::bail!(
                 "{}: a {} run; only off-policy runs have a learner and replay buffer to time",
