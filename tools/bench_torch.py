@@ -15,7 +15,7 @@
       Both of the above and `rl bench update --json` for otr (min and q1) and sac, interleaved,
       printing the ratios (ours / PyTorch) as a Markdown table.
 
-torch threads: all cores (torch.set_num_threads(os.cpu_count())), as ours. Versions: tools/requirements-bench.txt
+torch threads: all cores (torch.set_num_threads(os.cpu_count())), as ours, or BENCH_TORCH_THREADS. Versions: tools/requirements-bench.txt
 (pip install -r tools/requirements-bench.txt).
 """
 
@@ -33,7 +33,7 @@ import numpy as np
 def torch_setup():
     import torch
 
-    torch.set_num_threads(os.cpu_count())
+    torch.set_num_threads(int(os.environ.get("BENCH_TORCH_THREADS", os.cpu_count())))
     return torch
 
 
