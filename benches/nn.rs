@@ -3,7 +3,8 @@
 //! backend of `rl::nn::sgemm` and thread count: forward `Y = X W^T`, backward `dX = dY W` and
 //! `dW = dY^T X`. Throughput is in FLOPs (2 * 12800 * 256 * 256 per product), so criterion's
 //! "Gelem/s" reads as GFLOP/s. The `layer` group times the whole `Linear` forward (with bias
-//! and ReLU) plus backward (dW, db, dX) on the default backend.
+//! and ReLU) plus backward (dW, db, dX) on the default backend; `adam_step_210k` one Adam step
+//! with and without subnormals flushed.
 //! After the criterion groups, a best-of-repetitions JSON summary per backend and thread count
 //! (`rl::nn::bench_products`) is printed for comparison with `python tools/bench_numpy_sgemm.py`.
 
@@ -147,6 +148,35 @@ fn q_eval(c: &mut Criterion) {
     group.finish();
 }
 
+/// One Adam step over the parameters of a sac learner on Hopper (two 14-256-256-1 critics and an
+/// 11-256-256-6 policy, 210k parameters) in a trained run's state: a third of the first moments
+/// subnormal, their gradients zero (dead units), as in a Hopper-v4 checkpoint. With the flush
+/// (the default) against without it (PyTorch's default); throughput in parameters.
+fn adam(c: &mut Criterion) {
+    use rl::nn::{Adam, AdamConfig};
+    const N: usize = 2 * 69_889 + 70_406;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    let dead: Vec<bool> = (0..N).map(|_| rng.random_range(0.0..1.0) < 0.33).collect();
+    let m: Vec<f32> = dead.iter().map(|&d| if d { 4.0 * 1.4e-45 } else { rng.random_range(-1e-3..1e-3) }).collect();
+    let v: Vec<f32> = dead.iter().map(|&d| if d { 1e-12 } else { rng.random_range(1e-8..1e-6) }).collect();
+    let grads: Vec<f32> = dead.iter().map(|&d| if d { 0.0 } else { rng.random_range(-1e-3..1e-3) }).collect();
+    let params0 = random(N, &mut rng);
+    let mut group = c.benchmark_group("adam_step_210k");
+    group
+        .throughput(Throughput::Elements(N as u64))
+        .sample_size(30)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(2));
+    for flush in [true, false] {
+        let mut opt = Adam::new(N, AdamConfig { flush_denormals: flush, ..AdamConfig::default() });
+        opt.set_state(&m, &v, 50_000);
+        let mut params = params0.clone();
+        let id = if flush { "flush_subnormals" } else { "keep_subnormals" };
+        group.bench_function(id, |b| b.iter(|| opt.step(&mut params, &grads)));
+    }
+    group.finish();
+}
+
 /// Best-of-15 GFLOP/s per backend and thread count, interleaving the products.
 fn summary() {
     for threads in [1, 2] {
@@ -156,7 +186,7 @@ fn summary() {
     }
 }
 
-criterion_group!(benches, products, layer, q_eval);
+criterion_group!(benches, products, layer, q_eval, adam);
 
 fn main() {
     benches();

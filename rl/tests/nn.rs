@@ -521,6 +521,15 @@ fn adam_moments_of_a_dead_unit_stay_normal() {
     let normal_or_zero = |x: &f32| *x == 0.0 || x.abs() >= f32::MIN_POSITIVE;
     assert!(m.iter().all(normal_or_zero) && m.iter().all(|x| x.abs() < 1e-36), "first moments {m:?}");
     assert!(v.iter().all(normal_or_zero), "second moments {v:?}");
+    // With the flush off (PyTorch's default), they stick in the subnormals.
+    let mut kept = Adam::new(2, AdamConfig { flush_denormals: false, ..AdamConfig::default() });
+    let mut q = [0.5f32, -0.25];
+    kept.step(&mut q, &[1.0, -1e-3]);
+    for _ in 0..1000 {
+        kept.step(&mut q, &[0.0, 0.0]);
+    }
+    assert!(kept.moments().0.iter().all(|x| *x != 0.0 && x.abs() < f32::MIN_POSITIVE), "{:?}", kept.moments().0);
+    assert_eq!(q, p, "the same parameters either way");
     // The parameters still moved along the decaying m as torch's Adam moves them.
     assert!(p[0] < after_one[0] && p[1] > after_one[1]);
 }
@@ -529,7 +538,15 @@ fn adam_moments_of_a_dead_unit_stay_normal() {
 fn adam_matches_pytorch_formulas_over_steps() {
     let configs = [
         AdamConfig::default(),
-        AdamConfig { lr: 3e-4, beta1: 0.8, beta2: 0.99, eps: 1e-6, weight_decay: 0.0, max_grad_norm: None },
+        AdamConfig {
+            lr: 3e-4,
+            beta1: 0.8,
+            beta2: 0.99,
+            eps: 1e-6,
+            weight_decay: 0.0,
+            max_grad_norm: None,
+            flush_denormals: false,
+        },
         AdamConfig { lr: 1e-2, weight_decay: 0.1, ..AdamConfig::default() },
     ];
     for cfg in configs {

@@ -16,7 +16,7 @@
 use super::denormal::FlushDenormals;
 
 /// Hyperparameters; [`Default`] is `torch.optim.Adam`'s (lr 1e-3, betas (0.9, 0.999), eps 1e-8,
-/// no weight decay), with no gradient clipping.
+/// no weight decay), with no gradient clipping and subnormals flushed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AdamConfig {
     pub lr: f32,
@@ -28,11 +28,24 @@ pub struct AdamConfig {
     pub weight_decay: f32,
     /// Clip the gradient to this global L2 norm before the step, as `clip_grad_norm_`.
     pub max_grad_norm: Option<f32>,
+    /// Run the step with subnormals flushed to zero (the default; [`super::denormal`] says why);
+    /// `false` keeps them, as PyTorch does by default: with a third of the first moments
+    /// subnormal a step over 210k parameters took 8.94 ms against 0.29 ms flushed
+    /// (`cargo bench --bench nn -- adam_step`).
+    pub flush_denormals: bool,
 }
 
 impl Default for AdamConfig {
     fn default() -> Self {
-        Self { lr: 1e-3, beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0, max_grad_norm: None }
+        Self {
+            lr: 1e-3,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+            max_grad_norm: None,
+            flush_denormals: true,
+        }
     }
 }
 
@@ -97,7 +110,7 @@ impl Adam {
         let (one_minus_beta1, one_minus_beta2) = (1.0 - c.beta1, 1.0 - c.beta2);
         // Subnormal moments would cost a microcode assist per operation; flushing them moves no
         // parameter (see `denormal`).
-        let _flush = FlushDenormals::new();
+        let _flush = c.flush_denormals.then(FlushDenormals::new);
         for ((p, &g), (m, v)) in params.iter_mut().zip(grads).zip(self.m.iter_mut().zip(self.v.iter_mut())) {
             let mut g = match clip {
                 Some(coef) => g * coef,
