@@ -93,6 +93,24 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
     }
 }
 
+/// The configuration a bench runs: `config` (TOML over the default) or the default, with the
+/// algorithm, env and (if given) learner threads of the command line.
+fn bench_config(
+    algo: &str,
+    env_id: &str,
+    config: Option<&str>,
+    threads: Option<usize>,
+) -> Result<rl::config::TrainConfig> {
+    let mut cfg = match config {
+        Some(p) => rl::config::TrainConfig::from_file(p)?,
+        None => rl::config::TrainConfig::default_config(),
+    };
+    cfg.env = env_id.to_string();
+    cfg.algo = algo.to_string();
+    cfg.threads = threads.unwrap_or(cfg.threads);
+    Ok(cfg)
+}
+
 /// Fresh networks of `algo` on `env_id` and a buffer of 5000 random transitions.
 fn fresh_learner(
     algo: &str,
@@ -101,13 +119,7 @@ fn fresh_learner(
     threads: Option<usize>,
 ) -> Result<(rl::config::TrainConfig, rl::train::Learner, rl::buffer::ReplayBuffer)> {
     use rand::SeedableRng;
-    let mut cfg = match config {
-        Some(p) => rl::config::TrainConfig::from_file(p)?,
-        None => rl::config::TrainConfig::default_config(),
-    };
-    cfg.env = env_id.to_string();
-    cfg.algo = algo.to_string();
-    cfg.threads = threads.unwrap_or(cfg.threads);
+    let cfg = bench_config(algo, env_id, config, threads)?;
     cfg.validate()?;
     let mut env = robots::make_default(env_id)?;
     let space = env.action_space();
@@ -202,13 +214,7 @@ fn update_on_policy(
     threads: Option<usize>,
     as_json: bool,
 ) -> Result<()> {
-    let mut cfg = match config {
-        Some(p) => rl::config::TrainConfig::from_file(p)?,
-        None => rl::config::TrainConfig::default_config(),
-    };
-    cfg.env = env_id.to_string();
-    cfg.algo = algo.to_string();
-    cfg.threads = threads.unwrap_or(cfg.threads);
+    let cfg = bench_config(algo, env_id, config, threads)?;
     if epochs == 0 {
         bail!("--epochs must be positive");
     }

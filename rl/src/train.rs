@@ -52,6 +52,11 @@ impl Learner {
             other => anyhow::bail!("{other} is not an off-policy algorithm"),
         })
     }
+    /// The learner a run of `cfg` starts from: the networks initialised from the run's seed.
+    fn for_run(cfg: &TrainConfig, obs_dim: usize, low: &[f64], high: &[f64]) -> Result<Self> {
+        Learner::new(cfg, obs_dim, low, high, &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0001))
+    }
+
     /// The policy that is evaluated and exported (its deterministic action is the squashed mean).
     pub fn policy(&self) -> &SquashedGaussian {
         match self {
@@ -250,8 +255,7 @@ impl Trainer {
         venv.reset(Some(cfg.seed));
         let (od, ad) = (venv.obs_dim(), venv.action_dim());
         let space = venv.action_space().clone();
-        let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0001);
-        let learner = Learner::new(cfg, od, &space.low, &space.high, &mut init_rng)?;
+        let learner = Learner::for_run(cfg, od, &space.low, &space.high)?;
         let batch = Batch::new(learner.batch_size(), od, ad);
         let pw = learner.policy().workspace(k);
         Ok(Trainer {
@@ -341,8 +345,7 @@ impl Trainer {
         let dir = crate::rundir::find_checkpoint(out)?;
         let env = robots::make(&cfg.env, &cfg.env_kwargs)?;
         let space = env.action_space();
-        let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0001);
-        let mut learner = Learner::new(&cfg, env.obs_dim(), &space.low, &space.high, &mut init_rng)?;
+        let mut learner = Learner::for_run(&cfg, env.obs_dim(), &space.low, &space.high)?;
         load_learner(&dir, &mut learner)?;
         let buffer = load_buffer(&dir)?;
         Ok((cfg, learner, buffer))
