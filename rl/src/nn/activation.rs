@@ -13,6 +13,7 @@ pub enum Activation {
 impl Activation {
     /// `x = act(x + bias)` over the rows of a row-major `[rows, bias.len()]` block: the bias add
     /// of a dense layer fused with its activation (one pass over the output).
+    #[inline(always)]
     pub fn bias_apply(self, x: &mut [f32], bias: &[f32]) {
         let width = bias.len();
         debug_assert_eq!(x.len() % width.max(1), 0);
@@ -26,6 +27,7 @@ impl Activation {
     }
 
     /// `x = act(x)` in place.
+    #[inline(always)]
     pub fn apply(self, x: &mut [f32]) {
         match self {
             Activation::Identity => {}
@@ -36,6 +38,7 @@ impl Activation {
 
     /// Backpropagate through the activation: `d *= act'(.)` given the activation's output `y`
     /// (`d` is dL/dy on entry, dL/d(pre-activation) on return).
+    #[inline(always)]
     pub fn backprop(self, y: &[f32], d: &mut [f32]) {
         debug_assert_eq!(y.len(), d.len());
         match self {

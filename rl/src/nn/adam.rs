@@ -14,6 +14,7 @@
 //! ```
 
 use super::denormal::FlushDenormals;
+use super::simd::widest_fn;
 
 /// Hyperparameters; [`Default`] is `torch.optim.Adam`'s (lr 1e-3, betas (0.9, 0.999), eps 1e-8,
 /// no weight decay), with no gradient clipping and subnormals flushed.
@@ -111,20 +112,50 @@ impl Adam {
         // Subnormal moments would cost a microcode assist per operation; flushing them moves no
         // parameter (see `denormal`).
         let _flush = c.flush_denormals.then(FlushDenormals::new);
-        for ((p, &g), (m, v)) in params.iter_mut().zip(grads).zip(self.m.iter_mut().zip(self.v.iter_mut())) {
-            let mut g = match clip {
+        let step = AdamStep {
+            one_minus_beta1,
+            one_minus_beta2,
+            beta2: c.beta2,
+            bias_correction2_sqrt,
+            step_size,
+            eps: c.eps,
+            weight_decay: c.weight_decay,
+            clip,
+        };
+        adam_update(params, grads, &mut self.m, &mut self.v, step);
+        norm
+    }
+}
+
+/// The scalars of one step of [`Adam::step`].
+#[derive(Clone, Copy)]
+struct AdamStep {
+    one_minus_beta1: f32,
+    one_minus_beta2: f32,
+    beta2: f32,
+    bias_correction2_sqrt: f32,
+    step_size: f32,
+    eps: f32,
+    weight_decay: f32,
+    clip: Option<f32>,
+}
+
+widest_fn! {
+    /// The update of the single-tensor path, parameter by parameter.
+    fn adam_update(params: &mut [f32], grads: &[f32], m: &mut [f32], v: &mut [f32], k: AdamStep) {
+        for ((p, &g), (m, v)) in params.iter_mut().zip(grads).zip(m.iter_mut().zip(v.iter_mut())) {
+            let mut g = match k.clip {
                 Some(coef) => g * coef,
                 None => g,
             };
-            if c.weight_decay != 0.0 {
-                g += c.weight_decay * *p;
+            if k.weight_decay != 0.0 {
+                g += k.weight_decay * *p;
             }
-            *m += one_minus_beta1 * (g - *m);
-            *v = *v * c.beta2 + one_minus_beta2 * g * g;
-            let denom = v.sqrt() / bias_correction2_sqrt + c.eps;
-            *p += -step_size * (*m / denom);
+            *m += k.one_minus_beta1 * (g - *m);
+            *v = *v * k.beta2 + k.one_minus_beta2 * g * g;
+            let denom = v.sqrt() / k.bias_correction2_sqrt + k.eps;
+            *p += -k.step_size * (*m / denom);
         }
-        norm
     }
 }
 

@@ -5,6 +5,7 @@
 use super::activation::Activation;
 use super::gemm::{sgemm, GemmConfig, MatMut, MatRef};
 use super::par::{row_bands, zip3_row_bands};
+use super::simd::widest_fn;
 
 /// Layers with at most this many outputs (a Q head, a value head) backpropagate to their input
 /// in one fused pass, `dx = act'(x) * (dz W)`, instead of a GEMM (memory-bound at `k <= 4`) followed
@@ -154,12 +155,14 @@ pub fn column_sums(threads: usize, m: MatRef, out: &mut [f32], mode: GradMode) {
     rayon::join(|| column_sums(left, m_left, out_left, mode), || column_sums(threads - left, m_right, out_right, mode));
 }
 
-fn column_sums_serial(m: MatRef, out: &mut [f32], mode: GradMode) {
-    if mode == GradMode::Overwrite {
-        out.fill(0.0);
-    }
-    for i in 0..m.rows() {
-        let row = m.row(i);
-        out.iter_mut().zip(row).for_each(|(o, v)| *o += v);
+widest_fn! {
+    fn column_sums_serial(m: MatRef, out: &mut [f32], mode: GradMode) {
+        if mode == GradMode::Overwrite {
+            out.fill(0.0);
+        }
+        for i in 0..m.rows() {
+            let row = m.row(i);
+            out.iter_mut().zip(row).for_each(|(o, v)| *o += v);
+        }
     }
 }

@@ -10,6 +10,7 @@
 //! - [`mlp`] — [`Mlp`] (flat parameters and gradients) and its reusable [`MlpWorkspace`];
 //! - [`adam`] — [`Adam`] and gradient clipping; [`polyak`] — target-network averaging;
 //! - [`denormal`] — [`FlushDenormals`], the scope in which Adam's step runs;
+//! - [`simd`] — [`simd::widest`], the AVX-512/AVX2 copies of the elementwise loops;
 //! - `par` — row bands of the elementwise passes over rayon when `threads > 1`;
 //! - [`bench`] — [`bench_gflops`] for `rl bench nn`, [`bench_products`] per GEMM backend.
 //!
@@ -27,6 +28,7 @@ pub mod mlp;
 mod par;
 pub mod polyak;
 pub mod qeval;
+pub mod simd;
 pub mod split;
 
 pub use activation::Activation;

@@ -1,7 +1,10 @@
 //! Splitting the elementwise passes of a layer (bias + activation, activation derivatives,
 //! per-state broadcasts and sums) into row bands over the current rayon pool, so that with
 //! `threads > 1` they do not stay serial next to the parallel products. `rayon::join` only:
-//! no allocation.
+//! no allocation. Each band runs through [`widest`] (the AVX-512/AVX2 copy of `f`
+//! where the compiler inlines `f` into it).
+
+use super::simd::widest;
 
 /// Fewest elements per band: below this a pass stays on one thread.
 const MIN_BAND_LEN: usize = 1 << 15;
@@ -25,7 +28,7 @@ pub fn zip3_row_bands<F>(
     let rows = a.len().checked_div(a_row).unwrap_or(0);
     let (b, c) = (&b[..rows * b_row], &c[..rows * c_row]);
     if threads <= 1 || rows < 2 || a.len() < 2 * MIN_BAND_LEN {
-        return f(a, b, c);
+        return widest(|| f(a, b, c));
     }
     let left = threads / 2;
     let top = rows * left / threads;

@@ -12,5 +12,11 @@ pub fn polyak_update(target: &mut [f32], source: &[f32], beta: f32) {
         source.len()
     );
     let keep = 1.0 - beta;
-    target.iter_mut().zip(source).for_each(|(t, &s)| *t = *t * beta + keep * s);
+    blend(target, source, beta, keep);
+}
+
+super::simd::widest_fn! {
+    fn blend(target: &mut [f32], source: &[f32], beta: f32, keep: f32) {
+        target.iter_mut().zip(source).for_each(|(t, &s)| *t = *t * beta + keep * s);
+    }
 }

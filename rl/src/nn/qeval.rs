@@ -17,6 +17,7 @@
 
 use super::activation::Activation;
 use super::gemm::{sgemm, GemmConfig, MatMut, MatRef};
+use super::simd::widest_fn;
 use super::Mlp;
 
 /// Rows per chunk aimed at: two `[CHUNK_ROWS, 256]` f32 buffers are 2 MiB, about one core's L2 (512 and 6,400 rows measured slower; `cargo bench --bench nn -- q_12800` compares this with the cached forward).
@@ -165,8 +166,9 @@ fn run_chunks(job: &Job, bufs: &mut [ChunkBuffers], c0: usize, c1: usize, n_stat
     }
 }
 
-/// All layers on the rows of states `s0..s1`.
-fn eval_chunk(job: &Job, buf: &mut ChunkBuffers, s0: usize, s1: usize, out: &mut [f32]) {
+widest_fn! {
+    /// All layers on the rows of states `s0..s1`, the elementwise parts in the CPU's widest vectors.
+    fn eval_chunk(job: &Job, buf: &mut ChunkBuffers, s0: usize, s1: usize, out: &mut [f32]) {
     let mlp = job.mlp;
     let layers = mlp.layers();
     let (params, hidden) = (mlp.params(), mlp.hidden_activation());
@@ -174,26 +176,20 @@ fn eval_chunk(job: &Job, buf: &mut ChunkBuffers, s0: usize, s1: usize, out: &mut
     let h0 = layers[0].fan_out;
     let rows = (s1 - s0) * n;
 
-    // Layer 0: x[r] = act(state_part[s] + W_a a_r).
+    let last = layers.len() - 1;
+    // The last hidden activation is fused into a one-output head; otherwise applied here.
+    let fuse_head = layers[last].fan_out == 1;
+    let first_act = if fuse_head && last == 1 { Activation::Identity } else { hidden };
+
+    // Layer 0: x[r] = act(state_part[s] + W_a a_r), one pass per row.
     let x = &mut buf.x[..rows * h0];
     for s in s0..s1 {
         let sp = &job.state_part[s * h0..(s + 1) * h0];
         for k in 0..n {
             let r = (s - s0) * n + k;
             let a = &job.actions[(s * n + k) * da..(s * n + k + 1) * da];
-            let row = &mut x[r * h0..(r + 1) * h0];
-            row.copy_from_slice(sp);
-            for (i, &ai) in a.iter().enumerate() {
-                let w = &job.w_a_t[i * h0..(i + 1) * h0];
-                row.iter_mut().zip(w).for_each(|(v, &wi)| *v += ai * wi);
-            }
+            first_layer_row(&mut x[r * h0..(r + 1) * h0], sp, job.w_a_t, a, first_act);
         }
-    }
-    let last = layers.len() - 1;
-    // The last hidden activation is fused into a one-output head; otherwise applied here.
-    let fuse_head = layers[last].fan_out == 1;
-    if !(fuse_head && last == 1) {
-        hidden.apply(x);
     }
 
     // Hidden layers 1..last: pre-activation by GEMM, bias (+ activation unless fused below).
@@ -237,9 +233,39 @@ fn eval_chunk(job: &Job, buf: &mut ChunkBuffers, s0: usize, s1: usize, out: &mut
         mlp.output_activation().bias_apply(&mut out[..rows * head.fan_out], head.bias(params));
     }
 }
+}
+
+/// `row = act(sp + sum_i a_i W_a[:, i])` (`w_a_t` is `W_a^T`, `[da, h0]`), added in the order
+/// of `i` for every output, 16 outputs at a time in registers (one pass over the row).
+#[inline(always)]
+fn first_layer_row(row: &mut [f32], sp: &[f32], w_a_t: &[f32], a: &[f32], act: Activation) {
+    const L: usize = 16;
+    let h0 = row.len();
+    let blocks = h0 / L * L;
+    for j0 in (0..blocks).step_by(L) {
+        let mut v = [0.0f32; L];
+        v.copy_from_slice(&sp[j0..j0 + L]);
+        for (i, &ai) in a.iter().enumerate() {
+            let w = &w_a_t[i * h0 + j0..i * h0 + j0 + L];
+            for l in 0..L {
+                v[l] += ai * w[l];
+            }
+        }
+        act.apply(&mut v);
+        row[j0..j0 + L].copy_from_slice(&v);
+    }
+    for j in blocks..h0 {
+        let mut v = [sp[j]];
+        for (i, &ai) in a.iter().enumerate() {
+            v[0] += ai * w_a_t[i * h0 + j];
+        }
+        act.apply(&mut v);
+        row[j] = v[0];
+    }
+}
 
 /// `sum_j w_j act(z_j)` with 16 independent partial sums (vectorisable).
-#[inline]
+#[inline(always)]
 fn dot_act(z: &[f32], w: &[f32], act: Activation) -> f32 {
     const L: usize = 16;
     let mut acc = [0.0f32; L];
@@ -291,5 +317,8 @@ mod tests {
         check(&[8, 32, 32, 1], 37, 50, 2);
         check(&[8, 64, 1], 11, 50, 2);
         check(&[6, 16, 24, 16, 3], 20, 30, 3);
+        // Widths that are not a multiple of the 16-output blocks of the first layer.
+        check(&[8, 40, 1], 9, 5, 1);
+        check(&[7, 21, 13, 1], 9, 5, 2);
     }
 }
