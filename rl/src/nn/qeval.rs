@@ -169,86 +169,106 @@ fn run_chunks(job: &Job, bufs: &mut [ChunkBuffers], c0: usize, c1: usize, n_stat
 widest_fn! {
     /// All layers on the rows of states `s0..s1`, the elementwise parts in the CPU's widest vectors.
     fn eval_chunk(job: &Job, buf: &mut ChunkBuffers, s0: usize, s1: usize, out: &mut [f32]) {
-    let mlp = job.mlp;
-    let layers = mlp.layers();
-    let (params, hidden) = (mlp.params(), mlp.hidden_activation());
-    let (n, da) = (job.n_per_state, job.action_dim);
-    let h0 = layers[0].fan_out;
-    let rows = (s1 - s0) * n;
+        let mlp = job.mlp;
+        let layers = mlp.layers();
+        let (params, hidden) = (mlp.params(), mlp.hidden_activation());
+        let (n, da) = (job.n_per_state, job.action_dim);
+        let h0 = layers[0].fan_out;
+        let rows = (s1 - s0) * n;
 
-    let last = layers.len() - 1;
-    // The last hidden activation is fused into a one-output head; otherwise applied here.
-    let fuse_head = layers[last].fan_out == 1;
-    let first_act = if fuse_head && last == 1 { Activation::Identity } else { hidden };
+        let last = layers.len() - 1;
+        // The last hidden activation is fused into a one-output head; otherwise applied here.
+        let fuse_head = layers[last].fan_out == 1;
+        let first_act = if fuse_head && last == 1 { Activation::Identity } else { hidden };
 
-    // Layer 0: x[r] = act(state_part[s] + W_a a_r), one pass per row.
-    let x = &mut buf.x[..rows * h0];
+        // Layer 0: x[r] = act(state_part[s] + W_a a_r), one pass per row.
+        let x = &mut buf.x[..rows * h0];
+        match da {
+            1 => first_layer::<1>(job, x, s0, s1, first_act),
+            2 => first_layer::<2>(job, x, s0, s1, first_act),
+            3 => first_layer::<3>(job, x, s0, s1, first_act),
+            6 => first_layer::<6>(job, x, s0, s1, first_act),
+            8 => first_layer::<8>(job, x, s0, s1, first_act),
+            17 => first_layer::<17>(job, x, s0, s1, first_act),
+            _ => first_layer::<0>(job, x, s0, s1, first_act),
+        }
+
+        // Hidden layers 1..last: pre-activation by GEMM, bias (+ activation unless fused below).
+        let (mut cur, mut nxt) = (&mut buf.x, &mut buf.y);
+        for l in 1..last {
+            let layer = layers[l];
+            let x = MatRef::new(&cur[..rows * layer.fan_in], rows, layer.fan_in);
+            let w_t = MatRef::new(layer.weight(params), layer.fan_out, layer.fan_in).t();
+            let y = &mut nxt[..rows * layer.fan_out];
+            sgemm(GemmConfig::default(), 1.0, x, w_t, 0.0, MatMut::new(y, rows, layer.fan_out));
+            if fuse_head && l + 1 == last {
+                Activation::Identity.bias_apply(y, layer.bias(params));
+            } else {
+                hidden.bias_apply(y, layer.bias(params));
+            }
+            std::mem::swap(&mut cur, &mut nxt);
+        }
+
+        let head = layers[last];
+        if fuse_head {
+            // out[r] = b + sum_j w_j act(z_rj): z already has its bias.
+            let (w, b) = (head.weight(params), head.bias(params)[0]);
+            let output = mlp.output_activation();
+            for (r, o) in out.iter_mut().enumerate().take(rows) {
+                let z = &cur[r * head.fan_in..(r + 1) * head.fan_in];
+                let mut v = [b + dot_act(z, w, hidden)];
+                output.apply(&mut v);
+                *o = v[0];
+            }
+        } else {
+            let x = MatRef::new(&cur[..rows * head.fan_in], rows, head.fan_in);
+            let w_t = MatRef::new(head.weight(params), head.fan_out, head.fan_in).t();
+            sgemm(
+                GemmConfig::default(),
+                1.0,
+                x,
+                w_t,
+                0.0,
+                MatMut::new(&mut out[..rows * head.fan_out], rows, head.fan_out),
+            );
+            mlp.output_activation().bias_apply(&mut out[..rows * head.fan_out], head.bias(params));
+        }
+    }
+}
+
+/// Layer 0 on the rows of states `s0..s1` into `x`. `DA` is the action size as a constant (0:
+/// read it from `job`) so that the loop over the action's coordinates unrolls; [`eval_chunk`]
+/// instantiates it for the six tasks' sizes (Swimmer 2, Hopper 3, Walker2d and HalfCheetah 6,
+/// Ant 8, Humanoid 17).
+#[inline(always)]
+fn first_layer<const DA: usize>(job: &Job, x: &mut [f32], s0: usize, s1: usize, act: Activation) {
+    let da = if DA == 0 { job.action_dim } else { DA };
+    let (n, h0) = (job.n_per_state, job.mlp.layers()[0].fan_out);
     for s in s0..s1 {
         let sp = &job.state_part[s * h0..(s + 1) * h0];
         for k in 0..n {
             let r = (s - s0) * n + k;
             let a = &job.actions[(s * n + k) * da..(s * n + k + 1) * da];
-            first_layer_row(&mut x[r * h0..(r + 1) * h0], sp, job.w_a_t, a, first_act);
+            first_layer_row(&mut x[r * h0..(r + 1) * h0], sp, &job.w_a_t[..da * h0], a, da, act);
         }
     }
-
-    // Hidden layers 1..last: pre-activation by GEMM, bias (+ activation unless fused below).
-    let (mut cur, mut nxt) = (&mut buf.x, &mut buf.y);
-    for l in 1..last {
-        let layer = layers[l];
-        let x = MatRef::new(&cur[..rows * layer.fan_in], rows, layer.fan_in);
-        let w_t = MatRef::new(layer.weight(params), layer.fan_out, layer.fan_in).t();
-        let y = &mut nxt[..rows * layer.fan_out];
-        sgemm(GemmConfig::default(), 1.0, x, w_t, 0.0, MatMut::new(y, rows, layer.fan_out));
-        if fuse_head && l + 1 == last {
-            Activation::Identity.bias_apply(y, layer.bias(params));
-        } else {
-            hidden.bias_apply(y, layer.bias(params));
-        }
-        std::mem::swap(&mut cur, &mut nxt);
-    }
-
-    let head = layers[last];
-    if fuse_head {
-        // out[r] = b + sum_j w_j act(z_rj): z already has its bias.
-        let (w, b) = (head.weight(params), head.bias(params)[0]);
-        let output = mlp.output_activation();
-        for (r, o) in out.iter_mut().enumerate().take(rows) {
-            let z = &cur[r * head.fan_in..(r + 1) * head.fan_in];
-            let mut v = [b + dot_act(z, w, hidden)];
-            output.apply(&mut v);
-            *o = v[0];
-        }
-    } else {
-        let x = MatRef::new(&cur[..rows * head.fan_in], rows, head.fan_in);
-        let w_t = MatRef::new(head.weight(params), head.fan_out, head.fan_in).t();
-        sgemm(
-            GemmConfig::default(),
-            1.0,
-            x,
-            w_t,
-            0.0,
-            MatMut::new(&mut out[..rows * head.fan_out], rows, head.fan_out),
-        );
-        mlp.output_activation().bias_apply(&mut out[..rows * head.fan_out], head.bias(params));
-    }
-}
 }
 
 /// `row = act(sp + sum_i a_i W_a[:, i])` (`w_a_t` is `W_a^T`, `[da, h0]`), added in the order
 /// of `i` for every output, 16 outputs at a time in registers (one pass over the row).
 #[inline(always)]
-fn first_layer_row(row: &mut [f32], sp: &[f32], w_a_t: &[f32], a: &[f32], act: Activation) {
+fn first_layer_row(row: &mut [f32], sp: &[f32], w_a_t: &[f32], a: &[f32], da: usize, act: Activation) {
     const L: usize = 16;
     let h0 = row.len();
+    let (sp, a) = (&sp[..h0], &a[..da]);
     let blocks = h0 / L * L;
     for j0 in (0..blocks).step_by(L) {
         let mut v = [0.0f32; L];
         v.copy_from_slice(&sp[j0..j0 + L]);
-        for (i, &ai) in a.iter().enumerate() {
+        for i in 0..da {
             let w = &w_a_t[i * h0 + j0..i * h0 + j0 + L];
             for l in 0..L {
-                v[l] += ai * w[l];
+                v[l] += a[i] * w[l];
             }
         }
         act.apply(&mut v);
@@ -256,8 +276,8 @@ fn first_layer_row(row: &mut [f32], sp: &[f32], w_a_t: &[f32], a: &[f32], act: A
     }
     for j in blocks..h0 {
         let mut v = [sp[j]];
-        for (i, &ai) in a.iter().enumerate() {
-            v[0] += ai * w_a_t[i * h0 + j];
+        for i in 0..da {
+            v[0] += a[i] * w_a_t[i * h0 + j];
         }
         act.apply(&mut v);
         row[j] = v[0];
@@ -320,5 +340,8 @@ mod tests {
         // Widths that are not a multiple of the 16-output blocks of the first layer.
         check(&[8, 40, 1], 9, 5, 1);
         check(&[7, 21, 13, 1], 9, 5, 2);
+        // Action sizes of the generic first layer (4) and of Humanoid (17).
+        check(&[9, 32, 1], 7, 5, 1);
+        check(&[22, 48, 32, 1], 5, 9, 2);
     }
 }

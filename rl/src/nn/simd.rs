@@ -17,7 +17,8 @@
 //!
 //! Measured (2026-12-15, training paused, interleaved, `rl bench update --algo otr --threads 1
 //! --updates 60`): 14.8 / 14.7 updates/s before, 16.9 / 17.0 after; the fused first layer and
-//! head of the Q evaluation went from 19% to 14% of the update's profile. sac's update (256-row
+//! head of the Q evaluation went from 19% to 14% of the update's profile (12.5% with the action
+//! size a constant in the first layer's loop, `qeval::first_layer`). sac's update (256-row
 //! products, GEMM-bound) did not move: 92.0 / 94.6 before, 90.8 / 89.9 after.
 
 /// Whether this CPU has the AVX-512 subset the wide copies are compiled for.
