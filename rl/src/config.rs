@@ -30,6 +30,10 @@ pub struct TrainConfig {
     pub update_after: usize,
     /// Gradient steps per env step.
     pub updates_per_step: usize,
+    /// The gradient steps of `update_every` env steps are taken together after them (Spinning
+    /// Up's loop and the otr author's: 50); 1 takes them one per env step, as Algorithm 1.
+    #[serde(default = "one")]
+    pub update_every: usize,
     pub eval_every: usize,
     pub eval_episodes: usize,
     pub checkpoint_every: usize,
@@ -51,6 +55,31 @@ pub struct TrainConfig {
     pub ppo: PpoConfig,
     #[serde(default)]
     pub trpo: TrpoConfig,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// The `[otr]` presets `otr.variant` names (`otr_variants.toml`): each table's keys are laid
+/// under the keys a file or `--set` gives beside the variant.
+pub const OTR_VARIANTS: &str = include_str!("otr_variants.toml");
+
+/// The `[otr]` keys of the preset `name`.
+fn otr_variant(name: &str) -> Result<toml::Value> {
+    let all: toml::Table = toml::from_str(OTR_VARIANTS).expect("the embedded otr variants parse");
+    match all.get(name) {
+        Some(v) => Ok(v.clone()),
+        None => bail!("otr.variant '{name}' is not one of: {}", all.keys().cloned().collect::<Vec<_>>().join(", ")),
+    }
+}
+
+/// `base` with the preset of `name` laid over its `[otr]` table.
+fn apply_otr_variant(base: &mut toml::Value, name: &str) -> Result<()> {
+    let mut over = toml::Table::new();
+    over.insert("otr".into(), otr_variant(name)?);
+    merge(base, toml::Value::Table(over));
+    Ok(())
 }
 
 /// Every algorithm `--algo` takes: off-policy (a replay buffer, one gradient step per env step)
@@ -102,6 +131,9 @@ impl TrainConfig {
     pub fn from_toml_over_default(text: &str) -> Result<Self> {
         let mut base: toml::Value = toml::from_str(DEFAULT_TOML)?;
         let over: toml::Value = toml::from_str(text)?;
+        if let Some(name) = over.get("otr").and_then(|o| o.get("variant")).and_then(|v| v.as_str()) {
+            apply_otr_variant(&mut base, name)?;
+        }
         merge(&mut base, over);
         let cfg: TrainConfig = base.try_into()?;
         cfg.validate()?;
@@ -115,6 +147,10 @@ impl TrainConfig {
         if self.envs == 0 || self.steps == 0 || self.eval_episodes == 0 {
             bail!("steps, envs and eval_episodes must be positive");
         }
+        if self.update_every == 0 {
+            bail!("update_every must be positive");
+        }
+        otr_variant(&self.otr.variant)?;
         if self.buffer_size < self.envs {
             bail!("buffer_size must be at least envs");
         }
@@ -140,6 +176,13 @@ impl TrainConfig {
     /// value (`0.2`, `[64, 64]`, `"q1"`, `true`), a bare word is taken as a string.
     pub fn with_settings(&self, settings: &[String]) -> Result<Self> {
         let mut base: toml::Value = toml::Value::try_from(self)?;
+        // A variant's preset goes under every other setting, wherever it stands among them.
+        for s in settings {
+            if let Some(("otr.variant", name)) = s.split_once('=').map(|(k, v)| (k.trim(), v.trim().trim_matches('"')))
+            {
+                apply_otr_variant(&mut base, name)?;
+            }
+        }
         for s in settings {
             let (key, value) = s.split_once('=').with_context(|| format!("--set {s:?}: expected KEY=VALUE"))?;
             let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
@@ -204,6 +247,23 @@ mod tests {
         assert!(TrainConfig::from_toml_over_default("stepz = 5").is_err());
         assert!(TrainConfig::from_toml_over_default("[otr]\nlog_std = \"wide\"").is_err());
         assert!(TrainConfig::from_toml_over_default("algo = \"ppo2\"").is_err());
+    }
+
+    /// A variant's preset goes under the keys given beside it, in a file and in --set, wherever
+    /// the variant stands among the settings; an unknown variant is an error naming the known ones.
+    #[test]
+    fn otr_variant_presets_lie_under_explicit_keys() {
+        let base = TrainConfig::default_config().with_settings(&["otr.max_kl=0.5".into()]).unwrap();
+        let s = base.with_settings(&["otr.n_action_samples=20".into(), "otr.variant=paper".into()]).unwrap();
+        assert_eq!((s.otr.variant.as_str(), s.otr.n_action_samples, s.otr.max_kl), ("paper", 20, 0.0));
+        let f = TrainConfig::from_toml_over_default("[otr]\nvariant = \"paper\"\nmax_kl = 0.01\n").unwrap();
+        assert_eq!((f.otr.max_kl, f.otr.log_std.as_str(), f.otr.window), (0.01, "state", 200));
+        // A run's own config.toml (every key written out) reads back as itself.
+        let again = TrainConfig::from_toml_over_default(&s.to_toml()).unwrap();
+        assert_eq!(again.to_toml(), s.to_toml());
+        let err = base.with_settings(&["otr.variant=wide".into()]).unwrap_err().to_string();
+        assert!(err.contains("'wide'") && err.contains("paper"), "{err}");
+        assert!(TrainConfig::from_toml_over_default("update_every = 0").is_err());
     }
 
     #[test]

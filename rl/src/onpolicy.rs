@@ -582,7 +582,7 @@ pub struct OnPolicyState {
     pub next_ckpt: usize,
     pub wall_s: f64,
     /// The last update's statistics: q_loss (value loss), pi_loss, scale (KL), log_std, mean_q (mean V).
-    pub stats: [Option<f32>; 5],
+    pub stats: Vec<Option<f32>>,
     pub act_rng: robots::RngState,
     pub normalizer: Option<ObsNormalizer>,
     pub venv: robots::VecEnvState,
@@ -661,7 +661,7 @@ impl OnPolicyTrainer {
         let mut t = Self::around(core, out);
         (t.last_eval, t.last_eval_step, t.best_eval) = (st.last_eval, st.last_eval_step, st.best_eval);
         (t.next_eval, t.next_ckpt, t.wall_before) = (st.next_eval, st.next_ckpt, st.wall_s);
-        t.stats = crate::rundir::stats_from_state(st.stats);
+        t.stats = crate::rundir::stats_from_state(&st.stats);
         crate::rundir::truncate_metrics(out, st.step)?;
         Ok(t)
     }

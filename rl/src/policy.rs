@@ -65,6 +65,10 @@ pub struct SquashedGaussian {
     /// Floor of the log-std (both parameterisations): LOG_STD_MIN by default. A higher floor is
     /// a counterweight to the collapse of the spread under updates with no entropy term.
     pub log_std_min: f32,
+    /// Whether a head output outside the clamp still receives the part of its gradient that
+    /// points back inside. SAC's hard clamp passes none, so an output pushed past +2 (or the
+    /// floor) stays there for good: a trap for updates with no entropy term to pull it back.
+    pub clamp_passes_inward: bool,
 }
 
 /// Per-batch buffers of a policy evaluation.
@@ -117,7 +121,27 @@ impl SquashedGaussian {
             net_opt: Adam::new(n, AdamConfig::with_lr(lr)),
             log_std_opt: Adam::new(act_dim, AdamConfig::with_lr(lr)),
             log_std_min: LOG_STD_MIN,
+            clamp_passes_inward: false,
         }
+    }
+
+    /// The same policy with its log-std head's biases at `init` (the head starts at the same spread
+    /// the vector parameterisation starts from, instead of the random bias of the layer's init).
+    pub fn with_head_log_std_init(mut self, init: f32) -> Self {
+        if let LogStd::StateDependent = self.log_std_mode {
+            let a = self.act_dim;
+            let last = self.net.layers().len() - 1;
+            let layer = self.net.layers()[last].clone();
+            let (_, bias) = layer.weight_bias_mut(self.net.params_mut());
+            bias[a..2 * a].iter_mut().for_each(|b| *b = init);
+        }
+        self
+    }
+
+    /// The same policy with [`Self::clamp_passes_inward`] set.
+    pub fn with_clamp_passes_inward(mut self, inward: bool) -> Self {
+        self.clamp_passes_inward = inward;
+        self
     }
 
     /// The same policy with its log-std floored at `min` (projected after each step for the
@@ -128,11 +152,12 @@ impl SquashedGaussian {
         self
     }
 
-    /// Project the learned log-std vector onto [log_std_min, inf) (the head is clamped in `dist`).
+    /// Project the learned log-std vector onto [log_std_min, LOG_STD_MAX], the head's clamp (the
+    /// head is clamped in `dist`).
     fn floor_log_std_vector(&mut self) {
         if let LogStd::StateIndependent { .. } = self.log_std_mode {
             let min = self.log_std_min;
-            self.log_std.iter_mut().for_each(|x| *x = x.max(min));
+            self.log_std.iter_mut().for_each(|x| *x = x.clamp(min, LOG_STD_MAX));
         }
     }
 
@@ -289,7 +314,12 @@ impl SquashedGaussian {
                 match self.log_std_mode {
                     LogStd::StateDependent => {
                         pw.d_out[r * heads + i] = pw.d_mu[k];
-                        pw.d_out[r * heads + a + i] = if pw.inside[k] { pw.d_log_sigma[k] } else { 0.0 };
+                        let g = pw.d_log_sigma[k];
+                        // Outside the clamp, descent may still move the output back towards it.
+                        let inward = self.clamp_passes_inward
+                            && ((pw.log_sigma[k] >= LOG_STD_MAX && g > 0.0)
+                                || (pw.log_sigma[k] <= self.log_std_min && g < 0.0));
+                        pw.d_out[r * heads + a + i] = if pw.inside[k] || inward { g } else { 0.0 };
                     }
                     LogStd::StateIndependent { .. } => {
                         pw.d_out[r * heads + i] = pw.d_mu[k];
@@ -310,6 +340,63 @@ impl SquashedGaussian {
             self.log_std_opt.step(&mut self.log_std, &self.log_std_grad);
         }
         self.floor_log_std_vector();
+    }
+
+    /// All learned parameters, flat: the network's, then the log-std vector when it is learned.
+    pub fn params_into(&self, out: &mut Vec<f32>) {
+        out.clear();
+        out.extend_from_slice(self.net.params());
+        if let LogStd::StateIndependent { .. } = self.log_std_mode {
+            out.extend_from_slice(&self.log_std);
+        }
+    }
+
+    /// Parameters `from + scale * (to - from)` in the layout of [`Self::params_into`] (a step
+    /// taken part of the way, for a line search), projected as [`Self::apply_gradients`] does.
+    pub fn set_params_between(&mut self, from: &[f32], to: &[f32], scale: f32) {
+        let n = self.net.n_params();
+        for ((p, &f), &t) in self.net.params_mut().iter_mut().zip(&from[..n]).zip(&to[..n]) {
+            *p = f + scale * (t - f);
+        }
+        if let LogStd::StateIndependent { .. } = self.log_std_mode {
+            for ((p, &f), &t) in self.log_std.iter_mut().zip(&from[n..]).zip(&to[n..]) {
+                *p = f + scale * (t - f);
+            }
+        }
+        self.floor_log_std_vector();
+    }
+
+    /// Mean over `rows` states of KL(pi_new || pi_old) between the pre-squash Gaussians of the
+    /// last `dist` (new) and `old_mu`, `old_log_sigma` (old), split into the part of the means
+    /// (1/2 sum_i (mu_new - mu_old)^2 / sigma_old^2) and the part of the spreads
+    /// (1/2 sum_i (rho^2 - 1 - 2 log rho), rho = sigma_new / sigma_old). The tanh squash is a
+    /// bijection, so these are also the KL of the squashed policies.
+    pub fn kl_from(&self, pw: &PolicyWorkspace, old_mu: &[f32], old_log_sigma: &[f32], rows: usize) -> (f64, f64) {
+        let n = rows * self.act_dim;
+        let (mut kl_mean, mut kl_spread) = (0.0f64, 0.0f64);
+        for k in 0..n {
+            let d_ls = (pw.log_sigma[k] - old_log_sigma[k]) as f64;
+            let d_mu = (pw.mu[k] - old_mu[k]) as f64;
+            kl_mean += 0.5 * d_mu * d_mu * (-2.0 * old_log_sigma[k] as f64).exp();
+            // rho^2 - 1 - 2 log rho, with rho^2 - 1 as expm1 so small changes keep their digits.
+            kl_spread += 0.5 * ((2.0 * d_ls).exp_m1() - 2.0 * d_ls);
+        }
+        (kl_mean / rows as f64, kl_spread / rows as f64)
+    }
+
+    /// Fractions of the last `dist`'s log-std entries at the upper clamp and at the floor.
+    pub fn log_std_at_bounds(&self, pw: &PolicyWorkspace, rows: usize) -> (f32, f32) {
+        let n = rows * self.act_dim;
+        let ls = &pw.log_sigma[..n];
+        let at_max = ls.iter().filter(|&&x| x >= LOG_STD_MAX).count();
+        let at_min = ls.iter().filter(|&&x| x <= self.log_std_min).count();
+        (at_max as f32 / n as f32, at_min as f32 / n as f32)
+    }
+
+    /// Mean |mu| (before the tanh) of the last `dist`: a large one means saturated actions.
+    pub fn mean_abs_mu(&self, pw: &PolicyWorkspace, rows: usize) -> f32 {
+        let n = rows * self.act_dim;
+        pw.mu[..n].iter().map(|x| x.abs()).sum::<f32>() / n as f32
     }
 
     /// Mean log-std over a batch of the last `dist` (logged: nothing in the paper's update holds the spread in place).
@@ -394,6 +481,42 @@ mod tests {
             for &ls in &pw.log_sigma[..8] {
                 assert!((ls - -1.0).abs() < 1e-6, "{mode:?}: log-std {ls} not at the floor -1");
             }
+        }
+    }
+
+    /// A gradient that always widens the spread stops the learned vector at the head's upper
+    /// clamp, LOG_STD_MAX, as it stops the head.
+    #[test]
+    fn log_std_vector_stops_at_the_upper_clamp() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut p =
+            SquashedGaussian::new(2, &[8], &[-1.0], &[1.0], LogStd::StateIndependent { init: 1.5 }, 0.05, &mut rng);
+        let mut pw = p.workspace(2);
+        let obs = [0.3f32, -0.2, 0.1, 0.5];
+        descend(&mut p, &mut pw, &obs, 0.0, -1.0, 100);
+        assert_eq!(p.log_std, vec![LOG_STD_MAX]);
+    }
+
+    /// A head output pushed past +2 gets no gradient under SAC's hard clamp (it stays there
+    /// whatever the loss says), and with `clamp_passes_inward` the part that points back inside
+    /// brings it back.
+    #[test]
+    fn clamp_passes_inward_gradients_only_when_asked() {
+        for inward in [false, true] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+            let mut p = SquashedGaussian::new(2, &[8], &[-1.0], &[1.0], LogStd::StateDependent, 0.05, &mut rng)
+                .with_head_log_std_init(3.0)
+                .with_clamp_passes_inward(inward);
+            let mut pw = p.workspace(2);
+            let obs = [0.3f32, -0.2, 0.1, 0.5];
+            // Outward first: nothing may pass either way.
+            let before = p.net.params().to_vec();
+            descend(&mut p, &mut pw, &obs, 0.0, -1.0, 5);
+            assert_eq!(p.net.params(), &before[..], "an outward gradient passed the clamp");
+            descend(&mut p, &mut pw, &obs, 0.0, 1.0, 200);
+            p.dist(&mut pw, &obs);
+            let back = pw.log_sigma[..2].iter().all(|&ls| ls < LOG_STD_MAX);
+            assert_eq!(back, inward, "inward {inward}: log-std {:?}", &pw.log_sigma[..2]);
         }
     }
 

@@ -10,8 +10,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The columns of `metrics.csv` (one row per evaluation).
-pub const CSV_HEADER: &str =
-    "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,train_return,bytes_per_transition";
+pub const CSV_HEADER: &str = "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,\
+train_return,bytes_per_transition,adv_max,adv_c_median,log_std_at_max,log_std_at_min,mu_abs,kl,entropy,alpha,step_frac";
 
 /// One row of `metrics.csv`.
 pub struct MetricsRow {
@@ -30,9 +30,9 @@ pub struct MetricsRow {
 impl MetricsRow {
     pub fn write(&self, w: &mut impl Write) -> std::io::Result<()> {
         let st = &self.stats;
-        writeln!(
+        write!(
             w,
-            "{},{:.3},{:.4},{:.4},{:.6},{:.6},{:.6},{:.6},{:.4},{:.1},{},{:.4},{:.1}",
+            "{},{:.3},{:.4},{:.4},{:.6},{:.6e},{:.6},{:.6},{:.4},{:.1},{},{:.4},{:.1}",
             self.step,
             self.wall_s,
             self.eval.0,
@@ -46,7 +46,11 @@ impl MetricsRow {
             self.episodes,
             self.train_return,
             self.bytes_per_transition
-        )
+        )?;
+        for v in st.diag.values() {
+            write!(w, ",{v:.6e}")?;
+        }
+        writeln!(w)
     }
 }
 
@@ -115,15 +119,31 @@ pub fn truncate_metrics(out: &Path, step: usize) -> Result<()> {
 }
 
 /// [`UpdateStats`] as a checkpoint stores them: q_loss, pi_loss, scale, mean_log_std, mean_q,
-/// NaN as null (JSON has no NaN).
-pub fn stats_to_state(st: &UpdateStats) -> [Option<f32>; 5] {
-    [st.q_loss, st.pi_loss, st.scale, st.mean_log_std, st.mean_q].map(|x| (!x.is_nan()).then_some(x))
+/// then the [`crate::algo::Diagnostics`] in their column order, NaN as null (JSON has no NaN).
+pub fn stats_to_state(st: &UpdateStats) -> Vec<Option<f32>> {
+    [st.q_loss, st.pi_loss, st.scale, st.mean_log_std, st.mean_q]
+        .into_iter()
+        .chain(st.diag.values())
+        .map(|x| (!x.is_nan()).then_some(x))
+        .collect()
 }
 
-/// Inverse of [`stats_to_state`].
-pub fn stats_from_state(s: [Option<f32>; 5]) -> UpdateStats {
-    let [q_loss, pi_loss, scale, mean_log_std, mean_q] = s.map(|x| x.unwrap_or(f32::NAN));
-    UpdateStats { q_loss, pi_loss, scale, mean_log_std, mean_q }
+/// Inverse of [`stats_to_state`]; a checkpoint written before the diagnostics existed (five
+/// values) reads with them NaN.
+pub fn stats_from_state(s: &[Option<f32>]) -> UpdateStats {
+    let v = |i: usize| s.get(i).copied().flatten().unwrap_or(f32::NAN);
+    let mut d = [f32::NAN; 9];
+    for (i, x) in d.iter_mut().enumerate() {
+        *x = v(5 + i);
+    }
+    UpdateStats {
+        q_loss: v(0),
+        pi_loss: v(1),
+        scale: v(2),
+        mean_log_std: v(3),
+        mean_q: v(4),
+        diag: crate::algo::Diagnostics::from_values(d),
+    }
 }
 
 /// The seed of the evaluation envs at `step` (instance i gets `+ i`): fixed per run and step, so a

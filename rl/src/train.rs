@@ -175,7 +175,7 @@ pub struct RunState {
     pub wall_s: f64,
     /// The last update's statistics: q_loss, pi_loss, scale, mean_log_std, mean_q (null: NaN,
     /// e.g. td3's actor loss between delayed updates).
-    pub stats: [Option<f32>; 5],
+    pub stats: Vec<Option<f32>>,
     pub act_rng: robots::RngState,
     pub upd_rng: robots::RngState,
     pub venv: robots::VecEnvState,
@@ -320,7 +320,7 @@ impl Trainer {
         t.next_eval = st.next_eval;
         t.next_ckpt = st.next_ckpt;
         t.wall_before = st.wall_s;
-        t.stats = crate::rundir::stats_from_state(st.stats);
+        t.stats = crate::rundir::stats_from_state(&st.stats);
         crate::rundir::truncate_metrics(out, st.step)?;
         Ok(t)
     }
@@ -419,10 +419,12 @@ impl Trainer {
             }
             prev_obs.copy_from_slice(self.venv.obs());
             self.step += k;
-            // Learn: one gradient step per env step (updates_per_step of them).
+            // Learn: updates_per_step gradient steps per env step, taken after every
+            // update_every-th loop iteration for the iterations since the last.
             let bs = self.learner.batch_size();
-            if self.step >= cfg.update_after && self.buffer.len() >= bs.min(self.buffer.capacity()) {
-                for _ in 0..k * cfg.updates_per_step {
+            let due = (self.step / k) % cfg.update_every == 0;
+            if due && self.step >= cfg.update_after && self.buffer.len() >= bs.min(self.buffer.capacity()) {
+                for _ in 0..k * cfg.updates_per_step * cfg.update_every {
                     self.buffer.sample(&mut self.upd_rng, bs, &mut self.batch);
                     self.stats = self.learner.update(&self.batch, &mut self.upd_rng);
                 }

@@ -10,6 +10,9 @@ pub mod sac;
 pub mod td3;
 pub mod trpo;
 
+#[cfg(test)]
+pub(crate) mod testutil;
+
 use crate::checkpoint::{Checkpointed, TensorStore};
 use crate::nn::{Activation, Adam, AdamConfig, GradMode, Mlp, MlpWorkspace};
 use rand::Rng;
@@ -135,4 +138,67 @@ pub struct UpdateStats {
     pub scale: f32,
     pub mean_log_std: f32,
     pub mean_q: f32,
+    pub diag: Diagnostics,
+}
+
+/// The policy step's diagnostics (metrics.csv's columns after `bytes_per_transition`; NaN where
+/// an algorithm has no such quantity). What they show about otr: README, "otr's diagnostics".
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Diagnostics {
+    /// max |A| over the batch's B*N advantages (otr).
+    pub adv_max: f32,
+    /// Median of |A|/C over the batch (otr): how far the closed-form target is from 1.
+    pub adv_c_median: f32,
+    /// Fraction of the batch's log-std entries at the upper clamp (+2) and at the floor.
+    pub log_std_at_max: f32,
+    pub log_std_at_min: f32,
+    /// Mean |mu| before the tanh over the batch.
+    pub mu_abs: f32,
+    /// The batch's mean KL(pi_new || pi_old) of the policy step (mean and spread parts summed).
+    pub kl: f32,
+    /// The policy's mean entropy over the batch, estimated as -mean log pi of its samples.
+    pub entropy: f32,
+    /// The entropy coefficient alpha (otr with an entropy target; sac's is `scale`).
+    pub alpha: f32,
+    /// Fraction of the optimiser's step that was kept (otr's KL-bounded step: 1 = whole step).
+    pub step_frac: f32,
+}
+
+impl Diagnostics {
+    pub const COLUMNS: [&'static str; 9] = [
+        "adv_max",
+        "adv_c_median",
+        "log_std_at_max",
+        "log_std_at_min",
+        "mu_abs",
+        "kl",
+        "entropy",
+        "alpha",
+        "step_frac",
+    ];
+
+    pub fn values(&self) -> [f32; 9] {
+        [
+            self.adv_max,
+            self.adv_c_median,
+            self.log_std_at_max,
+            self.log_std_at_min,
+            self.mu_abs,
+            self.kl,
+            self.entropy,
+            self.alpha,
+            self.step_frac,
+        ]
+    }
+
+    pub fn from_values(v: [f32; 9]) -> Self {
+        let [adv_max, adv_c_median, log_std_at_max, log_std_at_min, mu_abs, kl, entropy, alpha, step_frac] = v;
+        Diagnostics { adv_max, adv_c_median, log_std_at_max, log_std_at_min, mu_abs, kl, entropy, alpha, step_frac }
+    }
+}
+
+impl Default for Diagnostics {
+    fn default() -> Self {
+        Diagnostics::from_values([f32::NAN; 9])
+    }
 }

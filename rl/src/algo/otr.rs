@@ -13,11 +13,23 @@
 //! log pi(a_n|s_b) comes from mu(s_b), sigma(s_b) in closed form, so the policy network runs on
 //! the B states; the B*N rows go through the Q networks, whose first layer splits into a state
 //! part computed once per state and an action part per sample.
+//!
+//! Beside the paper's literal reading (`variant = "paper"`), configuration keys add what the
+//! paper's derivation asks for and its first-order update loses (README, "otr's variants"):
+//! - `max_kl`, `max_kl_spread`: the trust region of eq. (15) made to hold on each step. The
+//!   gradient (21) is ~(A - mean A)/C grad log pi with A/C ~ 1e-4, and Adam divides that scale
+//!   out, so the step's size is the learning rate's, whatever C says. The bounded step keeps
+//!   Adam's direction and backtracks its length until the batch's mean KL(pi_new || pi_old) of
+//!   the means and of the spreads are each within their bound (as TRPO's line search does).
+//! - `entropy = "auto"`: the author's -log pi term of the advantage with its coefficient alpha
+//!   tuned so the policy's entropy tracks a target (SAC's dual), instead of (1 - gamma)^4.
+//!   Eq. (16)'s target then becomes pi_k exp((Q - alpha log pi_k)/C) / Z: the closed form of
+//!   eq. (15) with an entropy bonus in L, which holds the spread in place.
 
-use super::{TwinQ, UpdateStats};
+use super::{Diagnostics, TwinQ, UpdateStats};
 use crate::buffer::Batch;
 use crate::checkpoint::{Checkpointed, TensorStore};
-use crate::nn::{eval_split, MlpWorkspace, QEvalWorkspace};
+use crate::nn::{eval_split, Adam, AdamConfig, MlpWorkspace, QEvalWorkspace};
 use crate::policy::{LogStd, PolicyWorkspace, SquashedGaussian};
 use rand::Rng;
 use std::collections::VecDeque;
@@ -51,11 +63,31 @@ pub struct OtrConfig {
     /// in place (it collapses on Hopper: see results/README.md); -20 is SAC's clamp, i.e. no floor
     /// in practice. A floor such as -2 keeps exploration noise sigma >= 0.135 before the tanh.
     pub log_std_min: f32,
-    /// The author's code adds -log pi * (1 - gamma)^4 to the advantage (an entropy-like counterweight).
+    /// The author's code adds -log pi * (1 - gamma)^4 to the advantage (an entropy-like
+    /// counterweight), after the per-state centring of eq. (24).
     pub logp_advantage_term: bool,
     /// Which critic estimates the advantage of eq. (24): "min" (the smaller of the twins, as in the
     /// target of eq. 27) or "q1" (the paper writes one Q_phi; half the cost of the B*N-row pass).
     pub advantage_q: String,
+    /// The preset this configuration started from ("paper": Algorithm 1 as written; see
+    /// `config::OTR_VARIANTS`); keys set beside it override the preset's.
+    pub variant: String,
+    /// Whether a log-std head output past its clamp still gets the gradient that points back
+    /// inside (false: SAC's hard clamp, where an output past +2 never returns).
+    pub clamp_inward: bool,
+    /// Bound on the batch's mean KL(pi_new || pi_old) of the means per policy step; 0: none.
+    pub max_kl: f32,
+    /// Bound on the same KL's part of the spreads per policy step; 0: none.
+    pub max_kl_spread: f32,
+    /// "none" (the paper) or "auto": -alpha log pi in the advantage, alpha tuned so the mean
+    /// entropy tracks `target_entropy_per_dim` * act_dim (SAC's dual, Haarnoja et al. 2018b).
+    pub entropy: String,
+    /// Entropy target per action coordinate (SAC's -dim A heuristic: -1).
+    pub target_entropy_per_dim: f32,
+    /// Initial alpha of `entropy = "auto"`.
+    pub alpha_init: f32,
+    /// Adam's learning rate for log alpha.
+    pub lr_alpha: f32,
 }
 
 impl Default for OtrConfig {
@@ -74,6 +106,14 @@ impl Default for OtrConfig {
             log_std_min: crate::policy::LOG_STD_MIN,
             logp_advantage_term: false,
             advantage_q: "min".into(),
+            variant: "paper".into(),
+            clamp_inward: false,
+            max_kl: 0.0,
+            max_kl_spread: 0.0,
+            entropy: "none".into(),
+            target_entropy_per_dim: -1.0,
+            alpha_init: 1.0,
+            lr_alpha: 3e-4,
         }
     }
 }
@@ -97,6 +137,20 @@ impl OtrConfig {
         if !["min", "q1"].contains(&self.advantage_q.as_str()) {
             return Err(format!("otr.advantage_q must be \"min\" or \"q1\", not \"{}\"", self.advantage_q));
         }
+        if !["none", "auto"].contains(&self.entropy.as_str()) {
+            return Err(format!("otr.entropy must be \"none\" or \"auto\", not \"{}\"", self.entropy));
+        }
+        for (name, v) in [("max_kl", self.max_kl), ("max_kl_spread", self.max_kl_spread)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("otr.{name} must be finite and >= 0 (0: no bound), not {v}"));
+            }
+        }
+        if !(self.alpha_init.is_finite() && self.alpha_init > 0.0) {
+            return Err(format!("otr.alpha_init must be positive, not {}", self.alpha_init));
+        }
+        if self.window == 0 || self.batch_size == 0 || self.n_action_samples < 2 {
+            return Err("otr.window and otr.batch_size must be positive and otr.n_action_samples at least 2".into());
+        }
         Ok(())
     }
 
@@ -117,6 +171,10 @@ pub struct Otr {
     pub critics: TwinQ,
     /// The last w estimates C_k (eq. 29).
     pub c_window: VecDeque<f32>,
+    /// log alpha of `entropy = "auto"` and its optimiser.
+    pub log_alpha: f32,
+    alpha_opt: Adam,
+    target_entropy: f32,
     pw: PolicyWorkspace,
     qws: [MlpWorkspace; 2],
     qeval: QEvalWorkspace,
@@ -126,16 +184,31 @@ pub struct Otr {
     d_out: [Vec<f32>; 2],
     eps: Vec<f32>,
     acts: Vec<f32>,
-    qmin: Vec<f32>,
+    /// Q(s_b, a_n) over the B*N rows (the min of the twins, or Q_1).
     q1: Vec<f32>,
     logp: Vec<f32>,
+    /// The advantages A(s_b, a_n) of eq. (24) (f64: the author's term is ~1e-8 of them).
+    adv: Vec<f64>,
+    /// |A|/C per row, for its median.
+    ratio: Vec<f32>,
+    /// pi_old's mu and log sigma on the batch, and its parameters, for the step's KL.
+    old_mu: Vec<f32>,
+    old_log_sigma: Vec<f32>,
+    theta_old: Vec<f32>,
+    theta_new: Vec<f32>,
 }
+
+/// Halvings of a KL-bounded step before it is dropped.
+const BACKTRACK_STEPS: usize = 10;
 
 impl Otr {
     pub fn new(cfg: OtrConfig, obs_dim: usize, low: &[f64], high: &[f64], rng: &mut impl Rng) -> Result<Self, String> {
+        cfg.validate()?;
         let act_dim = low.len();
         let policy = SquashedGaussian::new(obs_dim, &cfg.hidden, low, high, cfg.log_std_mode()?, cfg.lr_pi, rng)
-            .with_log_std_min(cfg.log_std_min);
+            .with_log_std_min(cfg.log_std_min)
+            .with_head_log_std_init(cfg.log_std_init)
+            .with_clamp_passes_inward(cfg.clamp_inward);
         let critics = TwinQ::new(obs_dim, act_dim, &cfg.hidden, cfg.lr_q, rng);
         let (b, n) = (cfg.batch_size, cfg.n_action_samples);
         Ok(Otr {
@@ -148,10 +221,18 @@ impl Otr {
             d_out: [vec![0.0; b], vec![0.0; b]],
             eps: vec![0.0; b * n * act_dim],
             acts: vec![0.0; b * n * act_dim],
-            qmin: vec![0.0; b * n],
             q1: vec![0.0; b * n],
             logp: vec![0.0; b * n],
+            adv: vec![0.0; b * n],
+            ratio: vec![0.0; b * n],
+            old_mu: vec![0.0; b * act_dim],
+            old_log_sigma: vec![0.0; b * act_dim],
+            theta_old: Vec::with_capacity(policy.net.n_params() + act_dim),
+            theta_new: Vec::with_capacity(policy.net.n_params() + act_dim),
             c_window: VecDeque::with_capacity(cfg.window + 1),
+            log_alpha: cfg.alpha_init.ln(),
+            alpha_opt: Adam::new(1, AdamConfig::with_lr(cfg.lr_alpha)),
+            target_entropy: cfg.target_entropy_per_dim * act_dim as f32,
             cfg,
             policy,
             critics,
@@ -169,7 +250,8 @@ impl Otr {
     pub fn update(&mut self, batch: &Batch, rng: &mut impl Rng) -> UpdateStats {
         let cfg = &self.cfg;
         let (b, n, a) = (cfg.batch_size, cfg.n_action_samples, self.policy.act_dim);
-        let gamma = cfg.gamma;
+        let (gamma, window) = (cfg.gamma, cfg.window.max(1));
+        let (tuned_entropy, bounded) = (cfg.entropy == "auto", cfg.max_kl > 0.0 || cfg.max_kl_spread > 0.0);
 
         // 1. Critics: target (eqs. 26-27) with a' ~ pi_theta(.|s'), min of the two targets.
         self.policy.act_sample(&mut self.pw, &batch.next_obs, rng, &mut self.next_act);
@@ -182,6 +264,8 @@ impl Otr {
 
         // 2. Policy: N samples per state from the target policy (= the current policy).
         self.policy.dist(&mut self.pw, &batch.obs);
+        self.old_mu.copy_from_slice(&self.pw.mu[..b * a]);
+        self.old_log_sigma.copy_from_slice(&self.pw.log_sigma[..b * a]);
         let seed: u64 = rng.random();
         self.policy.sample_n(&self.pw, b, n, seed, &mut self.eps, &mut self.acts, &mut self.logp);
         // Q(s_b, a_n) over the B*N rows: min of the twin critics.
@@ -192,44 +276,87 @@ impl Otr {
                 self.q1[k] = self.q1[k].min(self.q2[k]);
             }
         }
-        let mut mean_q = 0.0;
-        for k in 0..b * n {
-            self.qmin[k] = self.q1[k];
-            if cfg.logp_advantage_term {
-                self.qmin[k] -= self.logp[k] * (1.0 - gamma).powi(4);
-            }
-            mean_q += self.qmin[k] / (b * n) as f32;
-        }
-        // Advantages (eq. 24) and their largest magnitude.
-        let mut max_abs_a = 0.0f32;
+        let mean_q = (self.q1.iter().map(|&q| q as f64).sum::<f64>() / (b * n) as f64) as f32;
+        let mean_logp = self.logp.iter().map(|&x| x as f64).sum::<f64>() / (b * n) as f64;
+        // Advantages (eq. 24), with -alpha log pi inside the centring when the entropy is tuned
+        // and the author's -log pi (1 - gamma)^4 after it.
+        let alpha = if tuned_entropy { self.log_alpha.exp() as f64 } else { 0.0 };
+        let author = if cfg.logp_advantage_term { ((1.0 - gamma) as f64).powi(4) } else { 0.0 };
+        let mut max_abs_a = 0.0f64;
         for bi in 0..b {
-            let row = &mut self.qmin[bi * n..(bi + 1) * n];
-            let m = row.iter().sum::<f32>() / n as f32;
-            for v in row.iter_mut() {
-                *v -= m;
+            let rows = bi * n..(bi + 1) * n;
+            let (q, lp, adv) = (&self.q1[rows.clone()], &self.logp[rows.clone()], &mut self.adv[rows]);
+            for ((v, &q), &lp) in adv.iter_mut().zip(q).zip(lp) {
+                *v = q as f64 - alpha * lp as f64;
+            }
+            let m = adv.iter().sum::<f64>() / n as f64;
+            for (v, &lp) in adv.iter_mut().zip(lp) {
+                *v = *v - m - author * lp as f64;
                 max_abs_a = max_abs_a.max(v.abs());
             }
         }
-        // C: sliding-window maximum of C_k = gamma^2 eps / (1 - gamma)^2 (eqs. 28-29).
-        let c_k = gamma * gamma * max_abs_a / ((1.0 - gamma) * (1.0 - gamma));
+        // C: sliding-window maximum of C_k = gamma^2 eps / (1 - gamma)^2 (eqs. 28-29); window 1
+        // is the author's C of the current batch.
+        let c_k = (gamma as f64 * gamma as f64 * max_abs_a / ((1.0 - gamma as f64) * (1.0 - gamma as f64))) as f32;
         self.c_window.push_back(c_k);
-        while self.c_window.len() > cfg.window.max(1) {
+        while self.c_window.len() > window {
             self.c_window.pop_front();
         }
         let c = self.c_window.iter().copied().fold(0.0f32, f32::max).max(1e-12);
-        // Target ratios (eq. 22) and the policy gradient (eq. 21), per state in closed form.
+        let c64 = c as f64;
+        let pi_loss = self.score_gradient(c64);
+        let mid = b * n / 2;
+        let adv_c_median = *self.ratio.select_nth_unstable_by(mid, |x, y| x.total_cmp(y)).1;
+        let mean_log_std = self.policy.mean_log_std(&self.pw, b);
+        let (log_std_at_max, log_std_at_min) = self.policy.log_std_at_bounds(&self.pw, b);
+        let mu_abs = self.policy.mean_abs_mu(&self.pw, b);
+        if tuned_entropy {
+            // SAC's dual: minimise -log alpha (log pi + H_target); this step used alpha before it.
+            let mut la = [self.log_alpha];
+            self.alpha_opt.step(&mut la, &[-(mean_logp as f32 + self.target_entropy)]);
+            self.log_alpha = la[0];
+        }
+        if bounded {
+            self.policy.params_into(&mut self.theta_old);
+        }
+        self.policy.backward(&mut self.pw, b);
+        self.policy.apply_gradients();
+        let (kl, step_frac) = if bounded { self.bound_step(&batch.obs) } else { (self.step_kl(&batch.obs), 1.0) };
+        let diag = Diagnostics {
+            adv_max: max_abs_a as f32,
+            adv_c_median,
+            log_std_at_max,
+            log_std_at_min,
+            mu_abs,
+            kl: kl as f32,
+            entropy: -mean_logp as f32,
+            alpha: if tuned_entropy { alpha as f32 } else { f32::NAN },
+            step_frac,
+        };
+        UpdateStats { q_loss, pi_loss: pi_loss as f32, scale: c, mean_log_std, mean_q, diag }
+    }
+
+    /// The target ratios (eq. 22) of the advantages in `adv` with scale `c`, and the gradient of
+    /// eq. (21) into `pw.d_mu`, `pw.d_log_sigma` for the samples `eps` of the last `dist`; returns
+    /// J_pi at theta = theta_k (eq. 18, the mean over the B*N samples; eq. 21 is the gradient of N
+    /// times it). Also fills `ratio` with |A|/C.
+    fn score_gradient(&mut self, c: f64) -> f64 {
+        let (b, n, a) = (self.cfg.batch_size, self.cfg.n_action_samples, self.policy.act_dim);
         self.pw.d_mu[..b * a].iter_mut().for_each(|x| *x = 0.0);
         self.pw.d_log_sigma[..b * a].iter_mut().for_each(|x| *x = 0.0);
-        let mut pi_loss = 0.0;
+        let mut pi_loss = 0.0f64;
         for bi in 0..b {
-            let adv = &self.qmin[bi * n..(bi + 1) * n];
-            let top = adv.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            let z: f32 = adv.iter().map(|&x| ((x - top) / c).exp()).sum::<f32>() / n as f32;
+            let adv = &self.adv[bi * n..(bi + 1) * n];
+            // 1 - r_hat = -expm1(x_n - logmeanexp x) with x = A/C ~ 1e-4: as a difference of
+            // two numbers near 1 it would keep ~3 digits in f32.
+            let top = adv.iter().copied().fold(f64::NEG_INFINITY, f64::max) / c;
+            let lme = top + (adv.iter().map(|&x| (x / c - top).exp()).sum::<f64>() / n as f64).ln();
             for ni in 0..n {
-                let r_hat = ((adv[ni] - top) / c).exp() / z;
-                let w = (1.0 - r_hat) / b as f32;
-                // J_pi at theta = theta_k: 1/2 (1 - r_hat)^2 (eq. 18).
-                pi_loss += 0.5 * (1.0 - r_hat) * (1.0 - r_hat) / (b * n) as f32;
+                let x = adv[ni] / c;
+                self.ratio[bi * n + ni] = x.abs() as f32;
+                let one_minus_r = -(x - lme).exp_m1();
+                pi_loss += 0.5 * one_minus_r * one_minus_r / (b * n) as f64;
+                let w = (one_minus_r / b as f64) as f32;
                 for i in 0..a {
                     let e = self.eps[(bi * n + ni) * a + i];
                     let sigma = self.pw.log_sigma[bi * a + i].exp();
@@ -239,10 +366,44 @@ impl Otr {
                 }
             }
         }
-        let mean_log_std = self.policy.mean_log_std(&self.pw, b);
-        self.policy.backward(&mut self.pw, b);
-        self.policy.apply_gradients();
-        UpdateStats { q_loss, pi_loss, scale: c, mean_log_std, mean_q }
+        pi_loss
+    }
+
+    /// KL(pi_new || pi_old) of the step just taken on `obs`, mean and spread parts.
+    fn step_kl_parts(&mut self, obs: &[f32]) -> (f64, f64) {
+        let b = self.policy.dist(&mut self.pw, obs);
+        self.policy.kl_from(&self.pw, &self.old_mu, &self.old_log_sigma, b)
+    }
+
+    fn step_kl(&mut self, obs: &[f32]) -> f64 {
+        let (m, s) = self.step_kl_parts(obs);
+        m + s
+    }
+
+    /// Shorten the step just taken until each part of its KL is within its bound: first to the
+    /// length a quadratic KL predicts, then by halves; dropped if ten halvings do not suffice.
+    /// Returns the step's KL and the fraction of it kept.
+    fn bound_step(&mut self, obs: &[f32]) -> (f64, f32) {
+        let bounds = [self.cfg.max_kl as f64, self.cfg.max_kl_spread as f64];
+        let within =
+            |kl: (f64, f64)| (bounds[0] <= 0.0 || kl.0 <= bounds[0]) && (bounds[1] <= 0.0 || kl.1 <= bounds[1]);
+        let kl = self.step_kl_parts(obs);
+        if within(kl) {
+            return (kl.0 + kl.1, 1.0);
+        }
+        self.policy.params_into(&mut self.theta_new);
+        let ratio = |bound: f64, kl: f64| if bound > 0.0 && kl > bound { (bound / kl).sqrt() } else { 1.0 };
+        let mut frac = (ratio(bounds[0], kl.0).min(ratio(bounds[1], kl.1)) * 0.95) as f32;
+        for _ in 0..BACKTRACK_STEPS {
+            self.policy.set_params_between(&self.theta_old, &self.theta_new, frac);
+            let kl = self.step_kl_parts(obs);
+            if within(kl) {
+                return (kl.0 + kl.1, frac);
+            }
+            frac *= 0.5;
+        }
+        self.policy.set_params_between(&self.theta_old, &self.theta_new, 0.0);
+        (0.0, 0.0)
     }
 }
 
@@ -252,6 +413,8 @@ impl Checkpointed for Otr {
         self.critics.save(&format!("{prefix}critic"), store);
         let window: Vec<f32> = self.c_window.iter().copied().collect();
         store.put(format!("{prefix}c_window"), &window);
+        store.put(format!("{prefix}log_alpha"), &[self.log_alpha]);
+        self.alpha_opt.save(&format!("{prefix}log_alpha.adam"), store);
     }
 
     fn load(&mut self, prefix: &str, store: &TensorStore) -> anyhow::Result<()> {
@@ -262,6 +425,159 @@ impl Checkpointed for Otr {
             anyhow::bail!("checkpoint C window holds {} estimates, the window is {}", window.len(), self.cfg.window);
         }
         self.c_window = window.iter().copied().collect();
+        // Checkpoints from before the entropy option have no alpha: it keeps its initial value.
+        if let Ok(la) = store.get(&format!("{prefix}log_alpha"), 1) {
+            self.log_alpha = la[0];
+            self.alpha_opt.load(&format!("{prefix}log_alpha.adam"), store)?;
+        }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::testutil::{check_policy_gradient, random_batch};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    const OBS: usize = 3;
+
+    fn tiny(extra: impl FnOnce(&mut OtrConfig)) -> Otr {
+        let mut cfg = OtrConfig { batch_size: 4, n_action_samples: 5, hidden: vec![8], ..OtrConfig::default() };
+        extra(&mut cfg);
+        Otr::new(cfg, OBS, &[-1.0, -2.0], &[1.0, 0.5], &mut ChaCha8Rng::seed_from_u64(7)).unwrap()
+    }
+
+    /// eq. (21) is the gradient of N times eq. (18) at theta = theta_k: the analytic gradient of
+    /// `score_gradient` against central differences of (1/B) sum_b sum_n 1/2 (r_theta - r_hat)^2
+    /// with r_theta = pi_theta(a_n|s_b) / pi_k(a_n|s_b) on fixed samples, in both learned
+    /// parameterisations of the spread.
+    #[test]
+    fn score_gradient_is_the_gradient_of_the_papers_loss() {
+        for log_std in ["state", "vector"] {
+            let mut o = tiny(|c| c.log_std = log_std.into());
+            let (b, n, a) = (4, 5, 2);
+            let mut rng = ChaCha8Rng::seed_from_u64(11);
+            let obs: Vec<f32> = (0..b * OBS).map(|_| rng.random_range(-1.0..1.0)).collect();
+            o.policy.dist(&mut o.pw, &obs);
+            let (mu_k, ls_k) = (o.pw.mu[..b * a].to_vec(), o.pw.log_sigma[..b * a].to_vec());
+            o.policy.sample_n(&o.pw, b, n, 5, &mut o.eps, &mut o.acts, &mut o.logp);
+            for v in o.adv.iter_mut() {
+                *v = rng.random_range(-0.8..0.8);
+            }
+            // r_hat = exp(A/C) / mean_n exp(A/C) with C = 1, computed directly.
+            let r_hat: Vec<f64> = (0..b)
+                .flat_map(|bi| {
+                    let row = &o.adv[bi * n..(bi + 1) * n];
+                    let z = row.iter().map(|x| x.exp()).sum::<f64>() / n as f64;
+                    row.iter().map(move |x| x.exp() / z).collect::<Vec<_>>()
+                })
+                .collect();
+            o.score_gradient(1.0);
+            o.policy.backward(&mut o.pw, b);
+            let mut analytic = o.policy.net.grads().to_vec();
+            if log_std == "vector" {
+                analytic.extend_from_slice(&o.policy.log_std_grad);
+            }
+            let eps = o.eps.clone();
+            let mut pw = o.policy.workspace(b);
+            check_policy_gradient(&mut o.policy, &analytic, |p| {
+                p.dist(&mut pw, &obs);
+                let mut j = 0.0f64;
+                for bi in 0..b {
+                    for ni in 0..n {
+                        let mut log_ratio = 0.0f64;
+                        for i in 0..a {
+                            let k = bi * a + i;
+                            let u = mu_k[k] as f64 + (ls_k[k] as f64).exp() * eps[(bi * n + ni) * a + i] as f64;
+                            let log_n = |mu: f64, ls: f64| -0.5 * ((u - mu) / ls.exp()).powi(2) - ls;
+                            log_ratio +=
+                                log_n(pw.mu[k] as f64, pw.log_sigma[k] as f64) - log_n(mu_k[k] as f64, ls_k[k] as f64);
+                        }
+                        j += 0.5 * (log_ratio.exp() - r_hat[bi * n + ni]).powi(2) / b as f64;
+                    }
+                }
+                j
+            });
+        }
+    }
+
+    /// With both bounds set, every step's KL parts stay within them, and the step is shortened
+    /// (the unbounded Adam step of lr 1e-3 on these nets is far larger than 1e-6).
+    #[test]
+    fn kl_bounded_step_stays_within_its_bounds() {
+        let mut o = tiny(|c| {
+            c.max_kl = 1e-6;
+            c.max_kl_spread = 1e-7;
+            c.log_std = "vector".into();
+        });
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let batch = random_batch(&mut rng, 4, OBS, 2);
+        for _ in 0..20 {
+            let st = o.update(&batch, &mut rng);
+            let (kl_mean, kl_spread) = o.policy.kl_from(&o.pw, &o.old_mu, &o.old_log_sigma, 4);
+            assert!(kl_mean <= 1e-6 * (1.0 + 1e-4) && kl_spread <= 1e-7 * (1.0 + 1e-4), "KL {kl_mean} {kl_spread}");
+            assert!((st.diag.kl as f64 - (kl_mean + kl_spread)).abs() <= 1e-6 * (kl_mean + kl_spread) + 1e-12);
+            assert!(st.diag.step_frac < 1.0, "the bound never shortened a step: {st:?}");
+        }
+    }
+
+    /// The entropy coefficient falls while the policy's entropy is above its target and rises
+    /// while it is below.
+    #[test]
+    fn tuned_alpha_follows_the_entropy_target() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let batch = random_batch(&mut rng, 4, OBS, 2);
+        for (target, falls) in [(-8.0f32, true), (8.0, false)] {
+            let mut o = tiny(|c| {
+                c.entropy = "auto".into();
+                c.target_entropy_per_dim = target / 2.0;
+                c.lr_alpha = 0.01;
+            });
+            let la0 = o.log_alpha;
+            for _ in 0..10 {
+                o.update(&batch, &mut rng);
+            }
+            assert_eq!(o.log_alpha < la0, falls, "target {target}: log alpha {la0} -> {}", o.log_alpha);
+        }
+    }
+
+    /// The author's -log pi (1 - gamma)^4 is ~1e-8 of the advantages: it must still change the
+    /// step (it was rounded away in f32 before the centring).
+    #[test]
+    fn the_authors_logp_term_changes_the_step() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let batch = random_batch(&mut rng, 4, OBS, 2);
+        let step = |term: bool| {
+            let mut o = tiny(|c| c.logp_advantage_term = term);
+            let st = o.update(&batch, &mut ChaCha8Rng::seed_from_u64(9));
+            (o.policy.net.params().to_vec(), st.pi_loss)
+        };
+        let (with, without) = (step(true), step(false));
+        assert_ne!(with.1, without.1, "the term left J_pi unchanged");
+        assert_ne!(with.0, without.0, "the term left the policy unchanged");
+    }
+
+    /// The log-std head starts at log_std_init (its biases), not at the layer's random bias.
+    #[test]
+    fn the_head_starts_at_log_std_init() {
+        let o = tiny(|c| c.log_std_init = -1.3);
+        let last = o.policy.net.layers().len() - 1;
+        assert_eq!(&o.policy.net.bias(last)[2..4], &[-1.3, -1.3]);
+    }
+
+    /// A batch of window 1 is the author's C: C of this batch alone.
+    #[test]
+    fn window_one_is_the_batch_scale() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let mut o = tiny(|c| c.window = 1);
+        for _ in 0..3 {
+            let batch = random_batch(&mut rng, 4, OBS, 2);
+            let st = o.update(&batch, &mut rng);
+            let c_k = 0.99f32 * 0.99 * st.diag.adv_max / (0.01 * 0.01);
+            assert!((st.scale - c_k).abs() <= 1e-3 * c_k, "C {} vs this batch's {c_k}", st.scale);
+            assert_eq!(o.c_window.len(), 1);
+        }
     }
 }

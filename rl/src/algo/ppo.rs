@@ -132,6 +132,7 @@ impl Ppo {
             scale: approx_kl,
             mean_log_std: self.policy.mean_log_std(),
             mean_q: b.mean_value(),
+            diag: Default::default(),
         }
     }
 }

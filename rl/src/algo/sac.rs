@@ -7,7 +7,7 @@
 //! y = r + gamma (1 - d) (min_i Q_target_i(s', a') - alpha log pi(a'|s')); actor: minimise
 //! alpha log pi(a|s) - min_i Q_i(s, a) through the squashing; targets by Polyak averaging.
 
-use super::{TwinQ, UpdateStats};
+use super::{Diagnostics, TwinQ, UpdateStats};
 use crate::buffer::Batch;
 use crate::checkpoint::{Checkpointed, TensorStore};
 use crate::nn::{Adam, AdamConfig, MlpWorkspace};
@@ -101,7 +101,7 @@ impl Sac {
     pub fn set_threads(&mut self, _threads: usize) {}
 
     pub fn update(&mut self, batch: &Batch, rng: &mut impl Rng) -> UpdateStats {
-        let (b, a) = (self.cfg.batch_size, self.policy.act_dim);
+        let b = self.cfg.batch_size;
         let gamma = self.cfg.gamma;
         // a ~ pi(.|s), reparameterised; used by the entropy coefficient and the actor (SB3 order).
         // The policy's passes on the states and on the next states run side by side.
@@ -128,10 +128,30 @@ impl Sac {
         }
         let q_loss = self.critics.regress(&mut self.qws, &batch.obs, &batch.act, &self.y, &mut self.d_out);
 
+        let (pi_loss, mean_q) = self.actor_gradient(&batch.obs, alpha);
+        let mean_log_std = self.policy.mean_log_std(&self.pw, b);
+        let (log_std_at_max, log_std_at_min) = self.policy.log_std_at_bounds(&self.pw, b);
+        let diag = Diagnostics {
+            log_std_at_max,
+            log_std_at_min,
+            mu_abs: self.policy.mean_abs_mu(&self.pw, b),
+            entropy: -mean_logp,
+            alpha,
+            ..Default::default()
+        };
+        self.policy.apply_gradients();
+        self.critics.polyak(self.cfg.polyak);
+        UpdateStats { q_loss, pi_loss, scale: alpha, mean_log_std, mean_q, diag }
+    }
+    /// The actor's loss mean_b [alpha log pi(a|s) - min_i Q_i(s, a)] at the samples `eps`/`act`/
+    /// `logp` drawn from the last `dist` on `obs`, and its pathwise gradient (eps fixed) into the
+    /// policy's gradients; the critics are only read. Returns (loss, mean min Q).
+    fn actor_gradient(&mut self, obs: &[f32], alpha: f32) -> (f32, f32) {
+        let (b, a) = (self.cfg.batch_size, self.policy.act_dim);
         // Actor through min_i Q_i(s, a(u)) with the updated critics, the twins side by side.
         {
             let ([c0, c1], [w0, w1], [q0, q1]) = (&self.critics.q, &mut self.qws, &mut self.q_pi);
-            let (obs, act) = (&batch.obs, &self.act);
+            let act = &self.act;
             rayon::join(
                 || q0.copy_from_slice(c0.forward_split(w0, obs, act, 1)),
                 || q1.copy_from_slice(c1.forward_split(w1, obs, act, 1)),
@@ -169,11 +189,8 @@ impl Sac {
                 self.pw.d_log_sigma[k] = (dl_du * sigma * self.eps[k] - alpha) / b as f32;
             }
         }
-        let mean_log_std = self.policy.mean_log_std(&self.pw, b);
         self.policy.backward(&mut self.pw, b);
-        self.policy.apply_gradients();
-        self.critics.polyak(self.cfg.polyak);
-        UpdateStats { q_loss, pi_loss, scale: alpha, mean_log_std, mean_q }
+        (pi_loss, mean_q)
     }
 }
 
@@ -190,5 +207,64 @@ impl Checkpointed for Sac {
         self.critics.load(&format!("{prefix}critic"), store)?;
         self.log_alpha = store.get(&format!("{prefix}log_alpha"), 1)?[0];
         self.alpha_opt.load(&format!("{prefix}log_alpha.adam"), store)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::testutil::check_policy_gradient;
+    use crate::nn::{Mlp, MlpWorkspace};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// min_i Q_i(obs_r, act_r) through the plain forward pass on concatenated rows (not the split
+    /// first layer the learner uses).
+    fn q_min(critics: &[Mlp; 2], obs: &[f32], act: &[f32], b: usize) -> Vec<f64> {
+        let (od, ad) = (obs.len() / b, act.len() / b);
+        let rows: Vec<f32> =
+            (0..b).flat_map(|r| obs[r * od..(r + 1) * od].iter().chain(&act[r * ad..(r + 1) * ad]).copied()).collect();
+        let q: Vec<Vec<f32>> = critics
+            .iter()
+            .map(|c| {
+                let mut ws = MlpWorkspace::new(c, b);
+                c.forward(&mut ws, &rows).to_vec()
+            })
+            .collect();
+        (0..b).map(|r| q[0][r].min(q[1][r]) as f64).collect()
+    }
+
+    /// The actor's pathwise gradient against central differences of
+    /// mean_b [alpha log pi(a(eps)|s) - min_i Q_i(s, a(eps))] with the noise eps fixed.
+    #[test]
+    fn actor_gradient_matches_finite_differences() {
+        let cfg = SacConfig { batch_size: 5, hidden: vec![8], ..SacConfig::default() };
+        let (b, od, a) = (5, 3, 2);
+        let mut sac = Sac::new(cfg, od, &[-1.0, -2.0], &[1.0, 0.5], &mut ChaCha8Rng::seed_from_u64(1));
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let obs: Vec<f32> = (0..b * od).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let alpha = 0.3;
+        sac.policy.dist(&mut sac.pw, &obs);
+        sac.policy.sample_n(&sac.pw, b, 1, 8, &mut sac.eps, &mut sac.act, &mut sac.logp);
+        let (loss, _) = sac.actor_gradient(&obs, alpha);
+        let analytic = sac.policy.net.grads().to_vec();
+        let (eps, critics) = (sac.eps.clone(), sac.critics.q.clone());
+        let mut pw = sac.policy.workspace(b);
+        let mut eval = |p: &SquashedGaussian| {
+            p.dist(&mut pw, &obs);
+            let mut act = vec![0.0f32; b * a];
+            let mut logp = vec![0.0f64; b];
+            for r in 0..b {
+                let k = r * a;
+                logp[r] = p.log_prob(&pw.mu[k..k + a], &pw.log_sigma[k..k + a], &eps[k..k + a]) as f64;
+                for i in 0..a {
+                    act[k + i] = p.squash(i, pw.mu[k + i] + pw.log_sigma[k + i].exp() * eps[k + i]);
+                }
+            }
+            let q = q_min(&critics, &obs, &act, b);
+            (0..b).map(|r| (alpha as f64 * logp[r] - q[r]) / b as f64).sum::<f64>()
+        };
+        assert!((eval(&sac.policy) - loss as f64).abs() < 1e-4, "the loss itself differs");
+        check_policy_gradient(&mut sac.policy, &analytic, eval);
     }
 }

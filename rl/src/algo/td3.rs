@@ -125,7 +125,7 @@ impl Td3 {
             self.actor_target.polyak_from(&self.actor.net, cfg.polyak);
         }
         let (pi_loss, mean_q) = self.last_actor;
-        UpdateStats { q_loss, pi_loss, scale: f32::NAN, mean_log_std: f32::NAN, mean_q }
+        UpdateStats { q_loss, pi_loss, scale: f32::NAN, mean_log_std: f32::NAN, mean_q, diag: Default::default() }
     }
 }
 
@@ -157,12 +157,28 @@ pub(crate) fn actor_step(
     act: &mut [f32],
     d_out: &mut [f32],
 ) -> (f32, f32) {
+    let out = actor_gradient(actor, critic, pw, qws, &batch.obs, act, d_out);
+    actor.apply_gradients();
+    out
+}
+
+/// The deterministic actor's loss -mean_b Q(s, mu(s)) on `obs` and its gradient into the actor's
+/// gradients (the deterministic policy gradient, through the tanh squash). Returns (loss, mean Q).
+pub(crate) fn actor_gradient(
+    actor: &mut SquashedGaussian,
+    critic: &Mlp,
+    pw: &mut PolicyWorkspace,
+    qws: &mut MlpWorkspace,
+    obs: &[f32],
+    act: &mut [f32],
+    d_out: &mut [f32],
+) -> (f32, f32) {
     let a = actor.act_dim;
-    let b = actor.dist(pw, &batch.obs);
+    let b = actor.dist(pw, obs);
     for k in 0..b * a {
         act[k] = actor.squash(k % a, pw.mu[k]);
     }
-    let q = critic.forward_split(qws, &batch.obs, &act[..b * a], 1);
+    let q = critic.forward_split(qws, obs, &act[..b * a], 1);
     let mean_q = q.iter().sum::<f32>() / b as f32;
     d_out[..b].iter_mut().for_each(|d| *d = 1.0);
     critic.input_grad(qws, &d_out[..b]);
@@ -176,7 +192,6 @@ pub(crate) fn actor_step(
         pw.d_log_sigma[k] = 0.0;
     }
     actor.backward(pw, b);
-    actor.apply_gradients();
     (-mean_q, mean_q)
 }
 
@@ -194,5 +209,43 @@ impl Checkpointed for Td3 {
         self.critics.load(&format!("{prefix}critic"), store)?;
         self.updates = store.scalar(&format!("{prefix}updates"))?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::algo::testutil::check_policy_gradient;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// The deterministic policy gradient (TD3's and DDPG's actor) against central differences of
+    /// -mean_b Q(s, squash(mu(s))), Q through the plain forward pass on concatenated rows.
+    #[test]
+    fn actor_gradient_matches_finite_differences() {
+        let (b, od, a) = (5, 3, 2);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut actor =
+            SquashedGaussian::new(od, &[8], &[-1.0, -2.0], &[1.0, 0.5], LogStd::Deterministic, 1e-3, &mut rng);
+        let critic = Mlp::new(&[od + a, 8, 1], crate::nn::Activation::Relu, crate::nn::Activation::Identity, &mut rng);
+        let obs: Vec<f32> = (0..b * od).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let (mut pw, mut qws) = (actor.workspace(b), MlpWorkspace::new_split(&critic, b, b));
+        let (mut act, mut d_out) = (vec![0.0; b * a], vec![0.0; b]);
+        let (loss, _) = actor_gradient(&mut actor, &critic, &mut pw, &mut qws, &obs, &mut act, &mut d_out);
+        let analytic = actor.net.grads().to_vec();
+        let mut ws = MlpWorkspace::new(&critic, b);
+        let mut pw2 = actor.workspace(b);
+        let mut eval = |p: &SquashedGaussian| {
+            p.dist(&mut pw2, &obs);
+            let rows: Vec<f32> = (0..b)
+                .flat_map(|r| {
+                    let a_r: Vec<f32> = (0..a).map(|i| p.squash(i, pw2.mu[r * a + i])).collect();
+                    obs[r * od..(r + 1) * od].iter().copied().chain(a_r).collect::<Vec<_>>()
+                })
+                .collect();
+            -critic.forward(&mut ws, &rows).iter().map(|&q| q as f64).sum::<f64>() / b as f64
+        };
+        assert!((eval(&actor) - loss as f64).abs() < 1e-5, "the loss itself differs");
+        check_policy_gradient(&mut actor, &analytic, eval);
     }
 }

@@ -170,6 +170,7 @@ impl Trpo {
             scale: mean_kl,
             mean_log_std: self.policy.mean_log_std(),
             mean_q: b.mean_value(),
+            diag: Default::default(),
         }
     }
 }
