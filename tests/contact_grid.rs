@@ -1,7 +1,9 @@
-//! The ground-contact calibration grid (run by hand: `cargo test --release --test contact_grid
-//! -- --ignored --nocapture`): one-step replay error of the Hopper traces for contact parameters
-//! scaled around the model's (solref time constant, solimp dmin/dmax, friction). It shows the
-//! error minimum sits at MuJoCo's own values, which our contact model uses as they are.
+//! The ground-contact parameters against MuJoCo: in CI, the model's own contact parameters
+//! reproduce the Hopper-v4 trace to its fidelity bound while each one moved by 1% does not (the
+//! bounds can fail, and the test prints by how much). By hand (`cargo test --release --test
+//! contact_grid -- --ignored --nocapture`): the grid of one-step replay errors for parameters
+//! scaled around the model's (solref time constant, solimp dmin/dmax, friction), whose minimum
+//! sits at MuJoCo's own values.
 
 mod common;
 use robots::trace::Trace;
@@ -20,8 +22,33 @@ fn onestep_median_p95(m: &sim::Model, t: &Trace) -> (f64, f64) {
             common::max_abs_diff(&d.qpos, &l.next_qpos)
         })
         .collect();
-    errs.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    errs.sort_by(|a, b| a.total_cmp(b));
     (errs[errs.len() / 2], errs[errs.len() * 95 / 100])
+}
+
+/// Hopper-v4's p95 bound in tests/fidelity.rs (100x the measured 6.7e-16).
+const HOPPER_P95_BOUND: f64 = 1e-13;
+
+#[test]
+fn one_percent_off_any_contact_parameter_fails_the_fidelity_bound() {
+    let (t, env) = common::trace("Hopper-v4.trace.jsonl.gz");
+    let base = env.model().clone();
+    let (_, p95) = onestep_median_p95(&base, &t);
+    assert!(p95 <= HOPPER_P95_BOUND, "the model's own contact parameters: p95 {p95:.2e}");
+    type Perturb = fn(&mut sim::Model);
+    let cases: [(&str, Perturb); 4] = [
+        ("solref time constant", |m| m.pairs.iter_mut().for_each(|p| p.solref[0] *= 1.01)),
+        ("solref damping ratio", |m| m.pairs.iter_mut().for_each(|p| p.solref[1] *= 1.01)),
+        ("solimp dmin", |m| m.pairs.iter_mut().for_each(|p| p.solimp[0] *= 1.01)),
+        ("friction", |m| m.pairs.iter_mut().for_each(|p| p.friction.iter_mut().for_each(|f| *f *= 1.01))),
+    ];
+    for (what, perturb) in cases {
+        let mut m = base.clone();
+        perturb(&mut m);
+        let (_, p95) = onestep_median_p95(&m, &t);
+        eprintln!("{what} +1%: p95 {p95:.2e} ({:.0}x the bound)", p95 / HOPPER_P95_BOUND);
+        assert!(p95 > HOPPER_P95_BOUND, "{what} +1% still passes: p95 {p95:.2e}");
+    }
 }
 
 #[test]

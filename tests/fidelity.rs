@@ -2,8 +2,11 @@
 //! tools/gen_traces.py from mujoco 4.0.1 + gymnasium 1.4.0) replayed through our env, with the
 //! targets of the simulator issue:
 //! - obs and reward as functions of state equal MuJoCo's to 1e-6, `terminated` exactly;
-//! - onestep per-line max |next_qpos error|: median <= 1e-3, p95 <= 1e-2, <= 1e-4 in lines with no
-//!   active constraint before or after; normalised next_qvel RMS <= 0.1; `terminated` agreement >= 99%.
+//! - onestep per-line max |next_qpos error| (median, p95, max, and max over lines with no active
+//!   constraint before or after), normalised next_qvel RMS, observation and reward after one step,
+//!   and every qpos coordinate after 10, 25 and 50 open-loop steps: each within its id's bound, 100x
+//!   what was measured (`bounds`), so that a simulator that fell from ~1e-16 to 1e-9 fails;
+//! - `terminated` agreement >= 99%.
 
 mod common;
 use common::{max_abs_diff, trace};
@@ -63,65 +66,110 @@ fn passive_forces_are_mujocos() {
     }
 }
 
+/// What one id's replays measure against its trace: the onestep statistics of
+/// `robots::trace::fidelity`, the largest relative observation error and reward error after one
+/// step, and the largest error of any qpos coordinate after 10, 25 and 50 open-loop steps.
+#[derive(Debug, Clone, Copy)]
+struct Figures {
+    median: f64,
+    p95: f64,
+    max: f64,
+    free_max: f64,
+    qvel_rms: f64,
+    obs_rel: f64,
+    reward: f64,
+    rollout: [f64; 3],
+}
+
+impl Figures {
+    const NAMES: [&'static str; 10] =
+        ["median", "p95", "max", "free_max", "qvel_rms", "obs_rel", "reward", "rollout10", "rollout25", "rollout50"];
+
+    fn values(&self) -> [f64; 10] {
+        let r = self.rollout;
+        [self.median, self.p95, self.max, self.free_max, self.qvel_rms, self.obs_rel, self.reward, r[0], r[1], r[2]]
+    }
+}
+
+fn measure(name: &str) -> Figures {
+    let (t, mut env) = trace(name);
+    let ours = replay_onestep(&t, env.as_mut()).unwrap();
+    let f = fidelity(&t, &ours).unwrap_or_else(|e| panic!("{e}"));
+    assert!(f.terminated_agreement >= 0.99, "{name}: terminated agreement {}", f.terminated_agreement);
+    // Ant's ankle ranges exclude 0, so its limits act at reset: few lines are constraint free.
+    assert!(f.free_lines >= 3, "{name}: only {} constraint-free lines", f.free_lines);
+    let mut obs_rel = 0.0f64;
+    for (l, o) in t.lines.iter().zip(&ours) {
+        let e = robots::compare::max_rel_diff(&o.next_obs, &l.next_obs)
+            .unwrap_or_else(|e| panic!("{name}:{}: next_obs: {e}", l.line_no));
+        obs_rel = obs_rel.max(e);
+    }
+    let rolled = replay_rollout(&t, env.as_mut()).unwrap();
+    let mut rollout = [0.0f64; 3];
+    let (mut k, mut ep) = (0, None);
+    for (l, o) in t.lines.iter().zip(&rolled) {
+        if ep != Some(l.episode) {
+            ep = Some(l.episode);
+            k = 0;
+        }
+        k += 1;
+        for (slot, upto) in [10, 25, 50].into_iter().enumerate() {
+            if k <= upto {
+                rollout[slot] = rollout[slot].max(max_abs_diff(&o.next_qpos, &l.next_qpos));
+            }
+        }
+    }
+    Figures {
+        median: f.qpos_err_median,
+        p95: f.qpos_err_p95,
+        max: f.qpos_err_max,
+        free_max: f.free_qpos_err_max,
+        qvel_rms: f.qvel_norm_rms,
+        obs_rel,
+        reward: f.reward_err_max,
+        rollout,
+    }
+}
+
 #[test]
 fn onestep_replay_meets_the_targets() {
+    let mut failures = Vec::new();
     for name in traces() {
-        let (t, mut env) = trace(&name);
-        let ours = replay_onestep(&t, env.as_mut()).unwrap();
-        let f = fidelity(&t, &ours);
-        eprintln!("{name}: {}", serde_json::to_string(&f).unwrap());
-        assert!(f.qpos_err_median <= 1e-3, "{name}: median {}", f.qpos_err_median);
-        assert!(f.qpos_err_p95 <= 1e-2, "{name}: p95 {}", f.qpos_err_p95);
-        // Ant's ankle ranges exclude 0, so its limits act at reset: few lines are constraint free.
-        assert!(f.free_lines >= 3, "{name}: only {} constraint-free lines", f.free_lines);
-        assert!(f.free_qpos_err_max <= 1e-4, "{name}: constraint-free max {}", f.free_qpos_err_max);
-        assert!(f.qvel_norm_rms <= 0.1, "{name}: qvel rms {}", f.qvel_norm_rms);
-        assert!(f.terminated_agreement >= 0.99, "{name}: terminated agreement {}", f.terminated_agreement);
-    }
-}
-
-#[test]
-fn observation_and_reward_after_one_step_match() {
-    // From each trace state, one step: every observation element within 5e-3 relative (the
-    // largest misses, ~2e-3, are Humanoid's contact forces: MuJoCo's PGS stops at 50 iterations
-    // while we solve the same problem exactly; everything else is below 2e-4), rewards within 1e-3.
-    for name in traces() {
-        let (t, mut env) = trace(&name);
-        let ours = replay_onestep(&t, env.as_mut()).unwrap();
-        let mut worst: f64 = 0.0;
-        for (l, o) in t.lines.iter().zip(&ours) {
-            for (a, b) in o.next_obs.iter().zip(&l.next_obs) {
-                worst = worst.max((a - b).abs() / (1.0 + b.abs()));
-            }
-            assert!((o.reward - l.reward).abs() <= 1e-3, "{name}:{}: reward {} vs {}", l.line_no, o.reward, l.reward);
-        }
-        assert!(worst <= 5e-3, "{name}: relative obs error {worst}");
-    }
-}
-
-#[test]
-fn rollout_replay_stays_close_over_ten_steps() {
-    // Open loop, errors compound (chaotically through contacts: Ant reaches 1e-3 by step 30);
-    // MuJoCo's own solver tolerance is the floor. Ten steps within 1e-4 is a bound that a simulator
-    // with different contact or integration semantics fails; the growth to 25 and 50 steps is
-    // reported by `rl replay --mode rollout --report`.
-    for name in traces() {
-        let (t, mut env) = trace(&name);
-        let ours = replay_rollout(&t, env.as_mut()).unwrap();
-        let mut k = 0;
-        let mut ep = None;
-        for (l, o) in t.lines.iter().zip(&ours) {
-            if ep != Some(l.episode) {
-                ep = Some(l.episode);
-                k = 0;
-            }
-            k += 1;
-            if k <= 10 {
-                // The first three coordinates (InvertedPendulum has only two).
-                let n = l.next_qpos.len().min(3);
-                let e = max_abs_diff(&l.next_qpos[..n], &o.next_qpos[..n]);
-                assert!(e < 1e-4, "{name}:{}: step {k} of episode {}: (x, z, angle) error {e}", l.line_no, l.episode);
+        let id = name.split(".trace").next().unwrap();
+        let got = measure(&name);
+        let bound = bounds(id);
+        eprintln!("{id}: {}", Figures::NAMES.iter().zip(got.values()).map(|(n, v)| format!("{n} {v:.2e}")).collect::<Vec<_>>().join(", "));
+        for ((n, g), b) in Figures::NAMES.iter().zip(got.values()).zip(bound.values()) {
+            if !(g <= b) {
+                failures.push(format!("{id}: {n} {g:.3e} above its bound {b:.3e}"));
             }
         }
     }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The bounds per id: 100 times the figure measured on the committed traces (what
+/// `onestep_replay_meets_the_targets` prints; mujoco 4.0.1, AMD EPYC with AVX2, 2026-12-16), never
+/// below 1e-13 (where the measurement is ~1e-16, a few roundings on another CPU stay far inside
+/// it; nothing of a different model does). Rollouts through contacts are chaotic, so their
+/// bounds at 25 and 50 steps are loose where the measurement is.
+fn bounds(id: &str) -> Figures {
+    let [median, p95, max, free_max, qvel_rms, obs_rel, reward, r10, r25, r50] = match id {
+        "Ant-v4" => [7e-7, 3e-5, 3e-4, 4e-7, 2e-4, 5e-3, 3e-3, 9e-5, 2e-1, 2e2],
+        "Ant-v5" => [7e-7, 2e-5, 2e-4, 5e-8, 2e-4, 5e-2, 3e-3, 3e-4, 2e-2, 3e1],
+        "HalfCheetah-v4" => [1e-13, 4e-13, 7e-12, 4e-13, 2e-12, 4e-11, 7e-12, 5e-12, 2e-9, 4e-4],
+        "HalfCheetah-v5" => [1e-13, 6e-13, 2e-11, 6e-13, 7e-12, 7e-10, 2e-11, 2e-11, 4e-10, 1e-6],
+        "Hopper-v4" => [1e-13, 1e-13, 2e-6, 1e-13, 5e-6, 3e-4, 9e-6, 4e-5, 8e-5, 2e-4],
+        "Hopper-v5" => [1e-13, 1e-13, 1e-6, 1e-13, 3e-6, 3e-4, 7e-6, 3e-5, 8e-5, 2e-4],
+        "Humanoid-v4" => [3e-7, 5e-6, 9e-6, 1e-7, 6e-5, 1e-1, 7e-4, 5e-6, 3e-5, 2e-2],
+        "Humanoid-v5" => [2e-7, 5e-6, 7e-5, 6e-8, 6e-5, 2e-1, 3e-3, 3e-7, 3e-5, 3e-4],
+        "InvertedPendulum-v4" => [1e-13, 1e-13, 1e-13, 1e-13, 1e-13, 4e-13, 1e-13, 1e-13, 1e-13, 2e-13],
+        "InvertedPendulum-v5" => [1e-13, 1e-13, 9e-7, 1e-13, 7e-7, 5e-5, 1e-13, 1e-13, 3e-13, 9e-7],
+        "Swimmer-v4" => [1e-13, 1e-13, 1e-13, 1e-13, 1e-13, 7e-13, 3e-13, 1e-13, 2e-13, 6e-13],
+        "Swimmer-v5" => [1e-13, 1e-13, 1e-13, 1e-13, 1e-13, 2e-12, 9e-13, 3e-13, 3e-13, 5e-13],
+        "Walker2d-v4" => [1e-13, 2e-13, 6e-6, 2e-13, 6e-6, 2e-3, 4e-5, 2e-4, 3e-4, 2e-3],
+        "Walker2d-v5" => [1e-13, 2e-13, 8e-6, 2e-13, 7e-6, 2e-3, 6e-5, 3e-4, 9e-4, 2e-3],
+        other => panic!("no fidelity bounds for {other}: measure it and add it here"),
+    };
+    Figures { median, p95, max, free_max, qvel_rms, obs_rel, reward, rollout: [r10, r25, r50] }
 }

@@ -134,6 +134,9 @@ fn soak(id: &str, steps: usize, seed: u64) -> Stats {
             );
         }
     }
+    // The env's guard rolls an exploded state back and ends the episode with reward 0, which
+    // every finiteness check above would pass through: it must not have fired.
+    assert_eq!(stats.unstable, 0, "{id}: the instability guard fired in {} of {steps} steps", stats.unstable);
     stats
 }
 

@@ -53,7 +53,7 @@ pub fn run(a: ReplayArgs) -> Result<()> {
     }
     if a.report {
         if a.mode == Mode::Onestep {
-            eprintln!("{}", serde_json::to_string(&fidelity(&trace, &ours))?);
+            eprintln!("{}", serde_json::to_string(&fidelity(&trace, &ours)?)?);
         } else {
             eprintln!("{}", serde_json::to_string(&rollout_report(&trace, &ours))?);
         }

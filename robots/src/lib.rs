@@ -6,6 +6,7 @@
 //! into the binary, so nothing is read from disk unless a custom `xml_file` is given.
 
 pub mod ant;
+pub mod compare;
 pub mod env;
 pub mod half_cheetah;
 pub mod hopper;

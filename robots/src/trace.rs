@@ -7,6 +7,7 @@
 //! `qpos`, `qvel`, `action`, `reward`, `terminated`, `next_qpos`, `next_qvel`, `next_obs`, `ncon`,
 //! and optionally `nefc`/`next_nefc` (MuJoCo's active constraint rows before and after).
 
+use crate::compare::max_abs_diff;
 use crate::env::Env;
 use serde_json::{Map, Value};
 use std::fmt;
@@ -233,12 +234,16 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
-fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
-}
-
-/// Compare our replay lines with the trace.
-pub fn fidelity(trace: &Trace, ours: &[ReplayLine]) -> Fidelity {
+/// Compare our replay lines with the trace. A NaN or infinity in our lines or the trace's, or a
+/// vector of the wrong length, is an error naming the trace line and the quantity.
+pub fn fidelity(trace: &Trace, ours: &[ReplayLine]) -> Result<Fidelity, TraceError> {
+    if ours.len() != trace.lines.len() {
+        return Err(TraceError {
+            file: trace.file.clone(),
+            line: 0,
+            msg: format!("{} replayed lines for the trace's {}", ours.len(), trace.lines.len()),
+        });
+    }
     let n = trace.lines.len();
     let mut qerr: Vec<f64> = Vec::with_capacity(n);
     let mut free: Vec<f64> = Vec::new();
@@ -260,7 +265,14 @@ pub fn fidelity(trace: &Trace, ours: &[ReplayLine]) -> Fidelity {
     let std: Vec<f64> = sq.iter().map(|s| s.sqrt().max(1e-12)).collect();
     let mut norm_sq = 0.0;
     for (l, o) in trace.lines.iter().zip(ours) {
-        let e = max_abs_diff(&l.next_qpos, &o.next_qpos);
+        let err = |what: &str, x: crate::compare::CompareError| TraceError {
+            file: trace.file.clone(),
+            line: l.line_no,
+            msg: format!("{what}: {x}"),
+        };
+        let e = max_abs_diff(&o.next_qpos, &l.next_qpos).map_err(|x| err("next_qpos", x))?;
+        max_abs_diff(&o.next_qvel, &l.next_qvel).map_err(|x| err("next_qvel", x))?;
+        max_abs_diff(&[o.reward], &[l.reward]).map_err(|x| err("reward", x))?;
         qerr.push(e);
         if l.nefc == Some(0) && l.next_nefc == Some(0) {
             free.push(e);
@@ -269,13 +281,13 @@ pub fn fidelity(trace: &Trace, ours: &[ReplayLine]) -> Fidelity {
             norm_sq += ((o.next_qvel[k] - l.next_qvel[k]) / std[k]).powi(2);
         }
         agree += usize::from(l.terminated == o.terminated);
-        obs_max = obs_max.max(max_abs_diff(&l.next_obs, &o.next_obs));
+        obs_max = obs_max.max(max_abs_diff(&o.next_obs, &l.next_obs).map_err(|x| err("next_obs", x))?);
         rew_max = rew_max.max((l.reward - o.reward).abs());
     }
-    let sort = |v: &mut Vec<f64>| v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    let sort = |v: &mut Vec<f64>| v.sort_by(|a, b| a.total_cmp(b));
     sort(&mut qerr);
     sort(&mut free);
-    Fidelity {
+    Ok(Fidelity {
         env: trace.header.env.clone(),
         lines: n,
         qpos_err_median: quantile(&qerr, 0.5),
@@ -288,5 +300,5 @@ pub fn fidelity(trace: &Trace, ours: &[ReplayLine]) -> Fidelity {
         terminated_agreement: if n == 0 { 1.0 } else { agree as f64 / n as f64 },
         obs_err_max: obs_max,
         reward_err_max: rew_max,
-    }
+    })
 }

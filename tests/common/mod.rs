@@ -13,7 +13,7 @@ pub fn trace(name: &str) -> (Trace, Box<dyn robots::Env>) {
     Trace::read(&data(name)).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// max |a - b| (robots::compare): a NaN, an infinity or a length mismatch fails the test.
 pub fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    robots::compare::max_abs_diff(a, b).unwrap_or_else(|e| panic!("{e}"))
 }
