@@ -61,6 +61,10 @@ pub enum BenchCmd {
         /// Learner threads, over the configuration's `threads` (0: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// SECTION.KEY=VALUE over the configuration, as `rl train --set` (e.g.
+        /// `--set otr.variant=paper`); repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with = "run")]
+        set: Vec<String>,
         #[arg(long)]
         json: bool,
     },
@@ -83,11 +87,11 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
             let (cfg, learner, buf) = rl::train::Trainer::checkpointed_learner(std::path::Path::new(&run), threads)?;
             update(cfg, learner, buf, updates, json)
         }
-        BenchCmd::Update { algo, env, epochs, config, threads, json, .. } if rl::config::is_on_policy(&algo) => {
-            update_on_policy(&algo, &env, epochs, config.as_deref(), threads, json)
+        BenchCmd::Update { algo, env, epochs, config, threads, set, json, .. } if rl::config::is_on_policy(&algo) => {
+            update_on_policy(&algo, &env, epochs, config.as_deref(), threads, &set, json)
         }
-        BenchCmd::Update { algo, env, updates, config, threads, json, .. } => {
-            let (cfg, learner, buf) = fresh_learner(&algo, &env, config.as_deref(), threads)?;
+        BenchCmd::Update { algo, env, updates, config, threads, set, json, .. } => {
+            let (cfg, learner, buf) = fresh_learner(&algo, &env, config.as_deref(), threads, &set)?;
             update(cfg, learner, buf, updates, json)
         }
     }
@@ -100,11 +104,13 @@ fn bench_config(
     env_id: &str,
     config: Option<&str>,
     threads: Option<usize>,
+    settings: &[String],
 ) -> Result<rl::config::TrainConfig> {
-    let mut cfg = match config {
+    let cfg = match config {
         Some(p) => rl::config::TrainConfig::from_file(p)?,
         None => rl::config::TrainConfig::default_config(),
     };
+    let mut cfg = cfg.with_settings(settings)?;
     cfg.env = env_id.to_string();
     cfg.algo = algo.to_string();
     cfg.threads = threads.unwrap_or(cfg.threads);
@@ -117,9 +123,10 @@ fn fresh_learner(
     env_id: &str,
     config: Option<&str>,
     threads: Option<usize>,
+    settings: &[String],
 ) -> Result<(rl::config::TrainConfig, rl::train::Learner, rl::buffer::ReplayBuffer)> {
     use rand::SeedableRng;
-    let cfg = bench_config(algo, env_id, config, threads)?;
+    let cfg = bench_config(algo, env_id, config, threads, settings)?;
     cfg.validate()?;
     let mut env = robots::make_default(env_id)?;
     let space = env.action_space();
@@ -194,10 +201,12 @@ fn update(
         println!(
             "{}",
             json!({"algo": algo, "env": env_id, "updates_per_s": ups, "env_steps_per_s": ups, "updates": updates,
-                   "seconds": secs, "threads": threads, "buffer_transitions": buffered})
+                   "seconds": secs, "threads": threads, "buffer_transitions": buffered,
+                   "otr_variant": (cfg.algo == "otr").then(|| cfg.otr.variant.clone())})
         );
     } else {
-        println!("{algo} on {env_id}: {ups:.1} updates/s (one env step each)");
+        let variant = if cfg.algo == "otr" { format!(" (variant {})", cfg.otr.variant) } else { String::new() };
+        println!("{algo}{variant} on {env_id}: {ups:.1} updates/s (one env step each)");
     }
     Ok(())
 }
@@ -212,9 +221,10 @@ fn update_on_policy(
     epochs: usize,
     config: Option<&str>,
     threads: Option<usize>,
+    settings: &[String],
     as_json: bool,
 ) -> Result<()> {
-    let cfg = bench_config(algo, env_id, config, threads)?;
+    let cfg = bench_config(algo, env_id, config, threads, settings)?;
     if epochs == 0 {
         bail!("--epochs must be positive");
     }
