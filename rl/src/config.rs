@@ -266,6 +266,19 @@ mod tests {
         assert!(TrainConfig::from_toml_over_default("update_every = 0").is_err());
     }
 
+    /// The embedded `[otr]` is the preset it names, key for key, and the paper's variant differs
+    /// from it in what README says (bounded steps, the entropy term, the inward clamp, N).
+    #[test]
+    fn default_otr_is_its_named_preset() {
+        let d = TrainConfig::default_config();
+        let again = d.with_settings(&[format!("otr.variant={}", d.otr.variant)]).unwrap();
+        assert_eq!(again.to_toml(), d.to_toml());
+        let p = d.with_settings(&["otr.variant=paper".into()]).unwrap();
+        assert_eq!((p.otr.max_kl, p.otr.entropy.as_str(), p.otr.clamp_inward, p.otr.n_action_samples), (0.0, "none", false, 50));
+        assert_eq!((d.otr.variant.as_str(), d.otr.entropy.as_str(), d.otr.clamp_inward), ("tr", "auto", true));
+        assert!(d.otr.max_kl > 0.0 && d.otr.max_kl_spread > 0.0);
+    }
+
     #[test]
     fn settings_and_baseline_defaults() {
         let c = TrainConfig::default_config();

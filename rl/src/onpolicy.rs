@@ -569,6 +569,10 @@ impl OnPolicyCore {
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct OnPolicyState {
     pub format: String,
+    /// The run's seed (its evaluations' seeds derive from it); a resume follows it over
+    /// config.toml's. Absent in checkpoints written before it was recorded.
+    #[serde(default)]
+    pub seed: Option<u64>,
     pub env: String,
     pub algo: String,
     pub step: usize,
@@ -627,11 +631,12 @@ impl OnPolicyTrainer {
     /// crash between the renames), with its own `config.toml`; `steps` changes the total.
     /// metrics.csv keeps its rows up to the checkpoint.
     pub fn resume(out: &Path, steps: Option<usize>) -> Result<Self> {
-        let cfg = crate::rundir::load_config(out, steps)?;
+        let mut cfg = crate::rundir::load_config(out, steps)?;
         let dir = crate::rundir::find_checkpoint(out)?;
         let state_path = dir.join("state.json");
         let st: OnPolicyState = serde_json::from_str(&std::fs::read_to_string(&state_path)?)
             .with_context(|| format!("{}: not an on-policy checkpoint", state_path.display()))?;
+        crate::rundir::follow_checkpoint_seed(&mut cfg, st.seed, &state_path);
         if st.format != ONPOLICY_CHECKPOINT_FORMAT {
             bail!("{}: format {:?}, expected {ONPOLICY_CHECKPOINT_FORMAT:?}", state_path.display(), st.format);
         }
@@ -668,6 +673,11 @@ impl OnPolicyTrainer {
 
     pub fn config(&self) -> &TrainConfig {
         &self.core.cfg
+    }
+
+    /// The run's policy as it stands, in the export format.
+    pub fn export(&self) -> ExportedPolicy {
+        self.core.export()
     }
 
     pub fn step(&self) -> usize {
@@ -747,6 +757,7 @@ impl OnPolicyTrainer {
             let st = &self.stats;
             let state = OnPolicyState {
                 format: ONPOLICY_CHECKPOINT_FORMAT.into(),
+                seed: Some(c.cfg.seed),
                 env: c.cfg.env.clone(),
                 algo: c.cfg.algo.clone(),
                 step: c.step,

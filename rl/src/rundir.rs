@@ -72,6 +72,20 @@ pub fn load_config(out: &Path, steps: Option<usize>) -> Result<TrainConfig> {
     Ok(cfg)
 }
 
+/// A resumed run continues the checkpoint's run: where config.toml's seed differs from the one
+/// the checkpoint recorded (an edited or copied run directory), the checkpoint's is used, and
+/// stderr says so.
+pub fn follow_checkpoint_seed(cfg: &mut TrainConfig, checkpoint_seed: Option<u64>, state_path: &Path) {
+    if let Some(seed) = checkpoint_seed.filter(|&s| s != cfg.seed) {
+        eprintln!(
+            "rl train: {} is a checkpoint of seed {seed}, config.toml says {}; continuing with seed {seed}",
+            state_path.display(),
+            cfg.seed
+        );
+        cfg.seed = seed;
+    }
+}
+
 /// The checkpoint to resume from: `out/checkpoint/`, or `checkpoint.old/` if a crash came between
 /// the two renames of [`write_checkpoint`].
 pub fn find_checkpoint(out: &Path) -> Result<PathBuf> {

@@ -161,6 +161,10 @@ pub const CHECKPOINT_FORMAT: &str = "rl-checkpoint/1";
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct RunState {
     pub format: String,
+    /// The run's seed (its evaluations' seeds derive from it); a resume follows it over
+    /// config.toml's. Absent in checkpoints written before it was recorded.
+    #[serde(default)]
+    pub seed: Option<u64>,
     pub env: String,
     pub algo: String,
     pub step: usize,
@@ -285,12 +289,13 @@ impl Trainer {
     /// crash came between the two renames of a checkpoint write), with its own `config.toml`;
     /// `steps` extends (or shortens) the total. metrics.csv keeps its rows up to the checkpoint.
     pub fn resume(out: &Path, steps: Option<usize>) -> Result<Trainer> {
-        let cfg = crate::rundir::load_config(out, steps)?;
+        let mut cfg = crate::rundir::load_config(out, steps)?;
         let dir = crate::rundir::find_checkpoint(out)?;
         let state_path = dir.join("state.json");
         let text = std::fs::read_to_string(&state_path)?;
         let st: RunState =
             serde_json::from_str(&text).with_context(|| format!("{}: not a checkpoint", state_path.display()))?;
+        crate::rundir::follow_checkpoint_seed(&mut cfg, st.seed, &state_path);
         if st.format != CHECKPOINT_FORMAT {
             anyhow::bail!("{}: format {:?}, this rl reads {CHECKPOINT_FORMAT:?}", state_path.display(), st.format);
         }
@@ -492,6 +497,7 @@ impl Trainer {
             crate::util::write_atomic(&dir.join("buffer.bin"), &self.buffer.to_bytes())?;
             let state = RunState {
                 format: CHECKPOINT_FORMAT.into(),
+                seed: Some(cfg.seed),
                 env: cfg.env.clone(),
                 algo: cfg.algo.clone(),
                 step: self.step,

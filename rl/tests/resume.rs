@@ -29,6 +29,24 @@ fn rows(dir: &Path) -> Vec<String> {
         .collect()
 }
 
+/// Make `dir`'s config.toml say seed 5 where its checkpoint is of seed 3: a resume that ignored
+/// the checkpoint (a deterministic rerun from step 0) or took the config's seed for anything after
+/// it would then write rows other than the uninterrupted seed-3 run's.
+fn reseed_config(dir: &Path) {
+    let path = dir.join("config.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.contains("\nseed = 3\n"), "{text}");
+    std::fs::write(&path, text.replace("\nseed = 3\n", "\nseed = 5\n")).unwrap();
+}
+
+/// `rl train --resume dir --steps 1600`, which says it follows the checkpoint's seed.
+fn resume_following_checkpoint(dir: &Path) {
+    let out = rl(&["train", "--resume", dir.to_str().unwrap(), "--steps", "1600", "--quiet"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "resume failed: {err}");
+    assert!(err.contains("checkpoint of seed 3") && err.contains("continuing with seed 3"), "{err}");
+}
+
 fn check(algo: &str) {
     let tmp = std::env::temp_dir().join(format!("rl-resume-{algo}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
@@ -57,7 +75,8 @@ fn check(algo: &str) {
     assert_eq!(v["algo"], algo);
     assert!(v["updates_per_s"].as_f64().unwrap() > 0.0, "{v}");
     assert_eq!(std::fs::read_to_string(split.join("metrics.csv")).unwrap(), before);
-    ok(&["train", "--resume", split.to_str().unwrap(), "--steps", "1600", "--quiet"]);
+    reseed_config(&split);
+    resume_following_checkpoint(&split);
     assert_eq!(rows(&split), rows(&whole), "{algo}: metrics after the resume differ");
     // The same weights bit for bit (the files' metadata maps are written in hash order).
     let load = |d: &Path| rl::export::ExportedPolicy::load(&d.join("policy.safetensors")).unwrap();
@@ -112,7 +131,8 @@ fn check_on_policy(algo: &str) {
     let bench = rl(&["bench", "update", "--run", split.to_str().unwrap(), "--json"]);
     let err = String::from_utf8_lossy(&bench.stderr);
     assert!(!bench.status.success() && err.contains("off-policy") && err.contains("split"), "{err}");
-    ok(&["train", "--resume", split.to_str().unwrap(), "--steps", "1600", "--quiet"]);
+    reseed_config(&split);
+    resume_following_checkpoint(&split);
     assert_eq!(rows(&whole).len(), 4, "one evaluation per epoch");
     assert_eq!(rows(&split), rows(&whole), "{algo}: metrics after the resume differ");
     let load = |d: &Path| rl::export::ExportedPolicy::load(&d.join("policy.safetensors")).unwrap();
