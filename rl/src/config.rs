@@ -228,9 +228,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_default_is_the_papers_table_one() {
-        let c = TrainConfig::default_config();
-        assert_eq!((c.env.as_str(), c.algo.as_str(), c.steps), ("Hopper-v4", "otr", 300_000));
+    fn the_paper_variant_is_the_papers_table_one() {
+        let d = TrainConfig::default_config();
+        assert_eq!((d.env.as_str(), d.algo.as_str(), d.steps), ("Hopper-v4", "otr", 300_000));
+        let c = d.with_settings(&["otr.variant=paper".into()]).unwrap();
         let o = &c.otr;
         assert_eq!(
             (o.gamma, o.lr_pi, o.lr_q, o.batch_size, o.n_action_samples, o.polyak, o.window),
