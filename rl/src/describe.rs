@@ -1,10 +1,10 @@
 //! `rl describe --env ID [--json]`: the model facts of an env, with MuJoCo's names.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use serde_json::json;
 
 pub fn run(id: &str, kwargs: &str, as_json: bool) -> Result<()> {
-    let kwargs = rl::util::parse_kwargs(kwargs)?;
+    let kwargs = rl::util::parse_kwargs(kwargs).context("--kwargs")?;
     let env = robots::make(id, &kwargs)?;
     let m = env.model();
     let bodies: Vec<_> = m

@@ -293,6 +293,9 @@ fn train(a: TrainArgs) -> Result<()> {
 }
 
 fn eval(a: EvalArgs) -> Result<()> {
+    if a.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
     let (policy_path, env) = match (&a.run, &a.policy) {
         (Some(dir), None) => {
             let cfg = rl::config::TrainConfig::from_file(&dir.join("config.toml").display().to_string())?;

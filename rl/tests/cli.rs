@@ -112,3 +112,62 @@ fn bench_sim_prints_one_json_line() {
     let o = rl(&["bench", "sim", "--env", "Nope-v0", "--json"]);
     assert!(!o.status.success());
 }
+
+/// Bad input to every subcommand (README, "Bad input"): a non-zero exit without a panic, a
+/// message naming the file, field, flag or id at fault, and no run directory left behind.
+#[test]
+fn every_subcommand_refuses_bad_input_by_name() {
+    let fixture = format!("{}/tests/data/checkpoints/otr-v1", env!("CARGO_MANIFEST_DIR"));
+    let ip_policy = format!("{fixture}/policy.safetensors");
+    let not_policy = format!("{fixture}/config.toml");
+    let missing = tmp("missing.safetensors").display().to_string();
+    let bad_type = tmp("bad-type.toml");
+    std::fs::write(&bad_type, "steps = 5\n[otr]\nwindow = \"x\"\n").unwrap();
+    let bad_toml = tmp("bad-syntax.toml");
+    std::fs::write(&bad_toml, "steps = 5\n[otr\n").unwrap();
+    let empty_dir = tmp("empty-run");
+    std::fs::create_dir_all(&empty_dir).unwrap();
+    let out = tmp("never-written");
+    let o = out.to_str().unwrap();
+    let (bt, bs, ed) = (bad_type.display().to_string(), bad_toml.display().to_string(), empty_dir.display().to_string());
+    let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
+        (vec!["eval", "--policy", &missing, "--env", "InvertedPendulum-v4"], vec![&missing, "cannot read"]),
+        (vec!["eval", "--policy", &ip_policy, "--env", "Hopper-v4"], vec![&ip_policy, "4 observations", "Hopper-v4 has 11"]),
+        (vec!["eval", "--policy", &not_policy, "--env", "InvertedPendulum-v4"], vec![&not_policy, "export format"]),
+        (vec!["eval", "--policy", &ip_policy], vec!["--policy needs --env"]),
+        (vec!["eval", "--policy", &ip_policy, "--env", "Nope-v1"], vec!["'Nope-v1'"]),
+        (vec!["eval", "--run", &fixture, "--episodes", "0"], vec!["--episodes"]),
+        (vec!["eval", "--run", &ed], vec![&ed, "config.toml"]),
+        (vec!["describe", "--env", "Nope-v1"], vec!["'Nope-v1'"]),
+        (vec!["describe", "--env", "Ant-v4", "--kwargs", "{bad"], vec!["--kwargs", "not valid JSON"]),
+        (vec!["describe", "--env", "Ant-v4", "--kwargs", r#"{"use_contact_forcez": true}"#], vec!["Ant-v4", "'use_contact_forcez'"]),
+        (vec!["describe", "--env", "Ant-v4", "--kwargs", r#"{"use_contact_forces": 3}"#], vec!["'use_contact_forces'", "true or false"]),
+        (vec!["train", "--algo", "nope", "--steps", "10", "--out", o], vec!["'nope'", "sac"]),
+        (vec!["train", "--env", "Nope-v1", "--steps", "10", "--out", o], vec!["'Nope-v1'"]),
+        (vec!["train", "--set", "steps", "--out", o], vec!["\"steps\"", "KEY=VALUE"]),
+        (vec!["train", "--set", "otr.nope=1", "--out", o], vec!["otr.nope", "unknown field `nope`"]),
+        (vec!["train", "--set", "otr.variant=wide", "--out", o], vec!["'wide'", "paper"]),
+        (vec!["train", "--config", &missing, "--out", o], vec![&missing, "cannot read"]),
+        (vec!["train", "--config", &bt, "--out", o], vec![&bt, "otr.window"]),
+        (vec!["train", "--config", &bs, "--out", o], vec![&bs, "line 2"]),
+        (vec!["train", "--resume", &ed], vec![&ed, "config.toml"]),
+        (vec!["bench", "sim", "--env", "Nope-v1"], vec!["'Nope-v1'"]),
+        (vec!["bench", "update", "--algo", "nope"], vec!["'nope'"]),
+        (vec!["bench", "update", "--set", "otr.variant=wide"], vec!["'wide'"]),
+        (vec!["bench", "update", "--run", &ed], vec![&ed]),
+        (vec!["replay", "--trace", &missing], vec![&missing, "No such file"]),
+    ];
+    for (args, want) in cases {
+        let r = rl(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success(), "rl {args:?} should fail");
+        assert!(!err.contains("panicked"), "rl {args:?} panicked: {err}");
+        for w in want {
+            assert!(err.contains(w), "rl {args:?}: the error does not name {w:?}: {err}");
+        }
+        assert!(!out.exists(), "rl {args:?} left {o} behind");
+    }
+    // A file that cannot be read is named as a file, not as line 0 of it.
+    let r = rl(&["replay", "--trace", &missing]);
+    assert!(!String::from_utf8_lossy(&r.stderr).contains(":0:"));
+}

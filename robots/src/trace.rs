@@ -12,7 +12,8 @@ use crate::env::Env;
 use serde_json::{Map, Value};
 use std::fmt;
 
-/// A trace error, naming the file and line (1-based) it comes from.
+/// A trace error, naming the file and line (1-based; 0 for the file as a whole, e.g. one that
+/// cannot be read) it comes from.
 #[derive(Debug)]
 pub struct TraceError {
     pub file: String,
@@ -22,7 +23,10 @@ pub struct TraceError {
 
 impl fmt::Display for TraceError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}:{}: {}", self.file, self.line, self.msg)
+        match self.line {
+            0 => write!(f, "{}: {}", self.file, self.msg),
+            line => write!(f, "{}:{line}: {}", self.file, self.msg),
+        }
     }
 }
 impl std::error::Error for TraceError {}
