@@ -269,6 +269,7 @@ fn sim(id: &str, steps: usize, k: usize, threads: usize, as_json: bool) -> Resul
     // The loop runs on one of the pool's threads, as a learner's would: that thread takes a
     // share of every step, and the others are still spinning when the next step comes (from
     // outside, each step would wait for sleeping workers to be woken and then wake this thread).
+    let mut unstable = 0usize;
     let secs = pool.install(|| -> Result<f64> {
         let t0 = std::time::Instant::now();
         for _ in 0..per {
@@ -276,6 +277,7 @@ fn sim(id: &str, steps: usize, k: usize, threads: usize, as_json: bool) -> Resul
                 uniform_action_into(&mut rng, &space, a);
             }
             venv.step(&actions)?;
+            unstable += venv.infos().iter().filter(|i| i.unstable).count();
         }
         Ok(t0.elapsed().as_secs_f64())
     })?;
@@ -285,11 +287,11 @@ fn sim(id: &str, steps: usize, k: usize, threads: usize, as_json: bool) -> Resul
     if as_json {
         println!(
             "{}",
-            json!({"env": id, "env_steps_per_s": sps, "steps": total, "envs": k, "threads": threads, "seconds": secs, "resets": resets, "rss_bytes_per_env": rss_per_env})
+            json!({"env": id, "env_steps_per_s": sps, "steps": total, "envs": k, "threads": threads, "seconds": secs, "resets": resets, "rss_bytes_per_env": rss_per_env, "unstable": unstable})
         );
     } else {
         let rss = rss_per_env.map_or(String::new(), |b| format!(", {:.0} KiB RSS per env", b / 1024.0));
-        println!("{id}: {total} env steps on {k} envs, {threads} threads: {secs:.3} s, {sps:.0} env steps/s ({resets} resets{rss})");
+        println!("{id}: {total} env steps on {k} envs, {threads} threads: {secs:.3} s, {sps:.0} env steps/s ({resets} resets, {unstable} unstable{rss})");
     }
     Ok(())
 }

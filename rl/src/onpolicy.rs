@@ -718,6 +718,7 @@ impl OnPolicyTrainer {
                     episodes: self.core.episodes,
                     train_return: crate::rundir::mean_or_nan(self.core.recent_returns.iter()),
                     bytes_per_transition: 0.0,
+                    unstable: self.core.dropped,
                 };
                 log.write(&row, self.best_eval)?;
                 crate::rundir::advance_past(&mut self.next_eval, step, cfg.eval_every);

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 /// The columns of `metrics.csv` (one row per evaluation).
 pub const CSV_HEADER: &str = "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,\
-train_return,bytes_per_transition,adv_max,adv_c_median,log_std_at_max,log_std_at_min,mu_abs,kl,entropy,alpha,step_frac";
+train_return,bytes_per_transition,adv_max,adv_c_median,log_std_at_max,log_std_at_min,mu_abs,kl,entropy,alpha,step_frac,unstable";
 
 /// One row of `metrics.csv`.
 pub struct MetricsRow {
@@ -25,6 +25,8 @@ pub struct MetricsRow {
     /// Mean return of the last (up to) 10 training episodes; NaN before the first ends.
     pub train_return: f64,
     pub bytes_per_transition: f64,
+    /// Transitions the env's instability guard caught so far (kept out of the buffer or batch).
+    pub unstable: usize,
 }
 
 impl MetricsRow {
@@ -50,7 +52,7 @@ impl MetricsRow {
         for v in st.diag.values() {
             write!(w, ",{v:.6e}")?;
         }
-        writeln!(w)
+        writeln!(w, ",{}", self.unstable)
     }
 }
 
@@ -118,14 +120,20 @@ pub fn write_checkpoint(out: &Path, fill: impl FnOnce(&Path) -> Result<()>) -> R
     Ok(())
 }
 
-/// Keep the header and the rows up to `step` of `out/metrics.csv` (rewritten atomically).
+/// Keep the rows up to `step` of `out/metrics.csv` under the current header (rewritten
+/// atomically).
 pub fn truncate_metrics(out: &Path, step: usize) -> Result<()> {
     let path = out.join("metrics.csv");
     let old = std::fs::read_to_string(&path).unwrap_or_default();
     let mut kept = format!("{CSV_HEADER}\n");
+    let columns = CSV_HEADER.split(',').count();
     for line in old.lines().skip(1) {
         if line.split(',').next().and_then(|s| s.parse::<usize>().ok()).is_some_and(|s| s <= step) {
             kept.push_str(line);
+            // A row written before a column was added gets NaN in it, under today's header.
+            for _ in line.split(',').count()..columns {
+                kept.push_str(",NaN");
+            }
             kept.push('\n');
         }
     }

@@ -457,6 +457,7 @@ impl Trainer {
                     episodes: self.episodes,
                     train_return: crate::rundir::mean_or_nan(self.recent_returns.iter()),
                     bytes_per_transition: self.buffer.bytes_per_transition(),
+                    unstable: self.dropped,
                 };
                 log.write(&row, self.best_eval)?;
                 crate::rundir::advance_past(&mut self.next_eval, step, cfg.eval_every);

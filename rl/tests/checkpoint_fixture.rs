@@ -58,6 +58,11 @@ fn off_policy_fixture_loads_and_resumes() {
     let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     let steps: Vec<&str> = csv.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
     assert_eq!(steps, ["400", "800"], "the fixture's row, then the resumed run's");
+    // The fixture's row predates the `unstable` column: under today's header it reads NaN there.
+    let header = csv.lines().next().unwrap();
+    assert_eq!(header, rl::rundir::CSV_HEADER);
+    assert!(csv.lines().all(|l| l.split(',').count() == header.split(',').count()), "{csv}");
+    assert!(csv.lines().nth(1).unwrap().ends_with(",NaN"), "{csv}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -109,6 +109,7 @@ fn bench_sim_prints_one_json_line() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["env"], "Hopper-v4");
     assert!(v["env_steps_per_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["unstable"], 0, "the instability guard fired under random actions: {v}");
     let o = rl(&["bench", "sim", "--env", "Nope-v0", "--json"]);
     assert!(!o.status.success());
 }
