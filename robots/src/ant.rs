@@ -17,7 +17,7 @@
 //! v4 quirks kept: healthy reward paid while `terminate_when_unhealthy` even when unhealthy;
 //! `info["reward_ctrl"]` holds minus the contact cost when `use_contact_forces`.
 
-use crate::env::{BoxSpace, Env, EnvError, Info, Step};
+use crate::env::{BoxSpace, Env, EnvError, Info, ObsBlock, Step};
 use crate::kwargs::Kwargs;
 use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
@@ -243,8 +243,16 @@ impl Env for Ant {
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {
         self.reward([prev_qpos[0], prev_qpos[1]], action)
     }
-    fn obs_is_state_function(&self) -> bool {
-        !self.p.contact_forces_in_obs
+    fn obs_blocks(&self) -> Vec<ObsBlock> {
+        let m = &self.base.model;
+        let skip = if self.p.exclude_current_positions_from_observation { 2 } else { 0 };
+        let block = |name, len, state_function| ObsBlock { name, len, state_function };
+        let mut v = vec![block("qpos", m.nq - skip, true), block("qvel", m.nv, true)];
+        if self.p.contact_forces_in_obs {
+            let nb = if self.version == Version::V4 { m.bodies.len() } else { m.bodies.len() - 1 };
+            v.push(block("cfrc_ext", 6 * nb, false));
+        }
+        v
     }
     fn reward_is_state_function(&self) -> bool {
         false

@@ -164,6 +164,17 @@ impl RngState {
     }
 }
 
+/// One part of an observation vector (`qpos`, `qvel`, `cinert`, `cfrc_ext`, ...).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ObsBlock {
+    pub name: &'static str,
+    pub len: usize,
+    /// Whether the part is a function of (qpos, qvel) alone; false for what MuJoCo's data holds
+    /// from inside the last step: the last substep's kinematics (cinert, cvel), the actuator
+    /// forces of the last control (qfrc_actuator), the last stage's contact forces (cfrc_ext).
+    pub state_function: bool,
+}
+
 /// A Gymnasium-compatible environment (the unwrapped env plus the TimeLimit wrapper).
 pub trait Env: Send {
     /// Registered id, e.g. `Hopper-v4`.
@@ -199,7 +210,11 @@ pub trait Env: Send {
     /// quantities MuJoCo leaves from inside the last step (contact forces `cfrc_ext` from the last
     /// Runge-Kutta stage, stale after `set_state` and zero after a reset, as in Gymnasium).
     fn obs_is_state_function(&self) -> bool {
-        true
+        self.obs_blocks().iter().all(|b| b.state_function)
+    }
+    /// The observation's parts in order, as Gymnasium's env file concatenates them.
+    fn obs_blocks(&self) -> Vec<ObsBlock> {
+        vec![ObsBlock { name: "obs", len: self.obs_dim(), state_function: true }]
     }
     /// Whether `evaluate` reproduces the step's reward from (prev_qpos, current state). False where
     /// the reward reads positions MuJoCo evaluates at the last Runge-Kutta stage (Ant's torso

@@ -18,7 +18,7 @@
 //! Gymnasium's `tendon_length`/`tendon_velocity` info entries are not provided (no force acts
 //! through those tendons).
 
-use crate::env::{BoxSpace, Env, EnvError, Info, Step};
+use crate::env::{BoxSpace, Env, EnvError, Info, ObsBlock, Step};
 use crate::kwargs::Kwargs;
 use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
@@ -268,8 +268,25 @@ impl Env for Humanoid {
         }
         self.reward([c[0] / self.total_mass, c[1] / self.total_mass], action)
     }
-    fn obs_is_state_function(&self) -> bool {
-        !self.p.include_cfrc_ext_in_observation
+    fn obs_blocks(&self) -> Vec<ObsBlock> {
+        let m = &self.base.model;
+        let (b0, d0) = self.parts();
+        let nb = m.bodies.len() - b0;
+        let skip = if self.p.exclude_current_positions_from_observation { 2 } else { 0 };
+        let block = |name, len, state_function| ObsBlock { name, len, state_function };
+        let mut v = vec![block("qpos", m.nq - skip, true), block("qvel", m.nv, true)];
+        let p = &self.p;
+        for (on, name, len) in [
+            (p.include_cinert_in_observation, "cinert", 10 * nb),
+            (p.include_cvel_in_observation, "cvel", 6 * nb),
+            (p.include_qfrc_actuator_in_observation, "qfrc_actuator", m.nv - d0),
+            (p.include_cfrc_ext_in_observation, "cfrc_ext", 6 * nb),
+        ] {
+            if on {
+                v.push(block(name, len, false));
+            }
+        }
+        v
     }
     fn reward_is_state_function(&self) -> bool {
         false

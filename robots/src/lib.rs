@@ -19,7 +19,7 @@ pub mod trace;
 pub mod vec_env;
 pub mod walker2d;
 
-pub use env::{BoxSpace, Env, EnvError, EpisodeState, Info, RngState, Step};
+pub use env::{BoxSpace, Env, EnvError, EpisodeState, Info, ObsBlock, RngState, Step};
 pub use vec_env::{VecEnv, VecEnvBuilder, VecEnvState};
 
 use std::sync::Arc;
