@@ -214,6 +214,7 @@ pub fn mean_or_nan<'a>(xs: impl ExactSizeIterator<Item = &'a f64>) -> f64 {
 pub struct RunLog {
     csv: std::fs::File,
     bar: Option<indicatif::ProgressBar>,
+    rate: std::cell::RefCell<RecentRate>,
     total_steps: usize,
     t0: std::time::Instant,
     wall_before: f64,
@@ -231,14 +232,21 @@ impl RunLog {
             .with_context(|| format!("cannot open {}", csv_path.display()))?;
         let bar = progress.then(|| progress_bar(total_steps as u64));
         let now = std::time::Instant::now();
-        let log = RunLog { csv, bar, total_steps, t0: now, wall_before, last_row: (now, step) };
+        let rate = std::cell::RefCell::new(RecentRate::new(RATE_WINDOW));
+        let log = RunLog { csv, bar, rate, total_steps, t0: now, wall_before, last_row: (now, step) };
         log.set_position(step);
         Ok(log)
     }
 
     pub fn set_position(&self, step: usize) {
         if let Some(b) = &self.bar {
-            b.set_position(step.min(self.total_steps) as u64);
+            let step = step.min(self.total_steps);
+            b.set_position(step as u64);
+            let now = std::time::Instant::now();
+            let mut rate = self.rate.borrow_mut();
+            if rate.push(now, step) {
+                b.set_prefix(rate.describe(self.total_steps - step));
+            }
         }
     }
 
@@ -276,13 +284,88 @@ impl RunLog {
     }
 }
 
+/// The span of the progress bar's rate: long enough to smooth evaluations out, short enough
+/// that the fast random warm-up (or a resume's jump) is forgotten soon after it ends.
+const RATE_WINDOW: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// Env steps per second over the last `window` of wall time, from (time, step) samples taken at
+/// most once a second: the progress bar's rate and ETA. indicatif's own estimate weights the
+/// whole run, so after the random warm-up it promised a run ending in half the time it took.
+pub struct RecentRate {
+    window: std::time::Duration,
+    samples: std::collections::VecDeque<(std::time::Instant, usize)>,
+}
+
+impl RecentRate {
+    pub fn new(window: std::time::Duration) -> Self {
+        RecentRate { window, samples: std::collections::VecDeque::with_capacity(window.as_secs() as usize + 2) }
+    }
+
+    /// Record `step` at `now` if a second has passed since the last sample; whether it did.
+    pub fn push(&mut self, now: std::time::Instant, step: usize) -> bool {
+        if self.samples.back().is_some_and(|&(t, _)| now.duration_since(t) < std::time::Duration::from_secs(1)) {
+            return false;
+        }
+        while self.samples.len() > 1 && now.duration_since(self.samples[0].0) > self.window {
+            self.samples.pop_front();
+        }
+        self.samples.push_back((now, step));
+        true
+    }
+
+    /// Steps per second between the oldest and newest samples (None before two samples).
+    pub fn per_second(&self) -> Option<f64> {
+        let (&(t0, s0), &(t1, s1)) = (self.samples.front()?, self.samples.back()?);
+        let dt = t1.duration_since(t0).as_secs_f64();
+        (dt > 0.0).then(|| s1.saturating_sub(s0) as f64 / dt)
+    }
+
+    /// "123 steps/s, ETA 1h02m" for `remaining` steps.
+    pub fn describe(&self, remaining: usize) -> String {
+        match self.per_second() {
+            Some(r) if r > 0.0 => {
+                let eta = (remaining as f64 / r).round() as u64;
+                let (h, m, s) = (eta / 3600, eta / 60 % 60, eta % 60);
+                let eta = if h > 0 { format!("{h}h{m:02}m") } else { format!("{m}m{s:02}s") };
+                format!("{r:.0} steps/s, ETA {eta}")
+            }
+            _ => "measuring rate".into(),
+        }
+    }
+}
+
 fn progress_bar(total: u64) -> indicatif::ProgressBar {
     let b = indicatif::ProgressBar::new(total);
     b.set_style(
         indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} steps, {per_sec}, ETA {eta} | {msg}",
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} steps, {prefix} | {msg}",
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, Instant};
+
+    /// After a fast warm-up (10k steps in 2 s) and a minute at 20 steps/s, the rate is the recent
+    /// 20/s, not the run's average, and the ETA follows from it.
+    #[test]
+    fn progress_rate_forgets_the_warm_up() {
+        let t0 = Instant::now();
+        let mut r = RecentRate::new(Duration::from_secs(30));
+        assert_eq!(r.describe(100), "measuring rate");
+        assert!(r.push(t0, 0));
+        assert!(!r.push(t0 + Duration::from_millis(500), 2_500), "at most one sample a second");
+        assert!(r.push(t0 + Duration::from_secs(2), 10_000));
+        for i in 1..=60 {
+            r.push(t0 + Duration::from_secs(2 + i), 10_000 + 20 * i as usize);
+        }
+        let rate = r.per_second().unwrap();
+        assert!((rate - 20.0).abs() < 1e-9, "{rate}");
+        assert_eq!(r.describe(72_000), "20 steps/s, ETA 1h00m");
+        assert_eq!(r.describe(1_230), "20 steps/s, ETA 1m02s");
+    }
 }
