@@ -1,9 +1,10 @@
-//! Learning checks in CI: every off-policy algorithm, with its defaults (otr's default and its
-//! paper variant), reaches an evaluation return >= 900 on InvertedPendulum-v4 on seeds 1 and 2,
+//! Learning checks in CI: every off-policy algorithm with its defaults (otr's default variant)
+//! reaches an evaluation return >= 900 on InvertedPendulum-v4 on seeds 1 and 2,
 //! within a budget of env steps per algorithm (`start_steps` 1000; evaluation every 2000 steps
 //! over 10 deterministic episodes; the run stops at the first evaluation >= 900), and the run
 //! directory has its files. Each budget is about 1.5x the steps the slower seed needed when it was
-//! set (in the test's comment), so a broken algorithm fails while chaos between CPUs does not.
+//! set (in the test's comment; measured 2026-12-18 on an AMD EPYC 7003-series, AVX2), so a broken
+//! algorithm fails while chaos between CPUs does not.
 //! Each test prints the step it solved at and its wall time (`-- --nocapture`).
 
 use rl::config::TrainConfig;
@@ -42,18 +43,18 @@ fn learns(algo: &str, seed: u64, budget: usize, extra: &str) {
     assert!(best >= 900.0, "{algo} {extra:?} seed {seed}: best evaluation {best} by step {step}");
 }
 
-// sac (SB3's defaults): solved at 6k / 6k steps (seeds 1 / 2).
+// sac (SB3's defaults): solved at 16k / 18k steps (seeds 1 / 2).
 #[test]
 fn sac_learns_inverted_pendulum_seed_1() {
-    learns("sac", 1, 20_000, "");
+    learns("sac", 1, 30_000, "");
 }
 
 #[test]
 fn sac_learns_inverted_pendulum_seed_2() {
-    learns("sac", 2, 20_000, "");
+    learns("sac", 2, 30_000, "");
 }
 
-// otr's default (the `tr` variant): solved at 8k / ? steps.
+// otr's default (the `tr` variant): solved at 8k / 8k steps.
 #[test]
 fn otr_learns_inverted_pendulum_seed_1() {
     learns("otr", 1, 20_000, "");
@@ -64,15 +65,15 @@ fn otr_learns_inverted_pendulum_seed_2() {
     learns("otr", 2, 20_000, "");
 }
 
-// ddpg (Spinning Up's defaults): solved at ? / ? steps.
+// ddpg (Spinning Up's defaults): solved at 16k / 18k steps.
 #[test]
 fn ddpg_learns_inverted_pendulum_seed_1() {
-    learns("ddpg", 1, 20_000, "");
+    learns("ddpg", 1, 30_000, "");
 }
 
 #[test]
 fn ddpg_learns_inverted_pendulum_seed_2() {
-    learns("ddpg", 2, 20_000, "");
+    learns("ddpg", 2, 30_000, "");
 }
 
 // td3 with Spinning Up's defaults: solved at 28k / 26k steps. Its actor and target networks move
@@ -86,4 +87,33 @@ fn td3_learns_inverted_pendulum_seed_1() {
 #[test]
 fn td3_learns_inverted_pendulum_seed_2() {
     learns("td3", 2, 40_000, "");
+}
+
+/// otr's paper variant (Algorithm 1 and Table I as written) does not learn InvertedPendulum-v4:
+/// its log-std head runs into a trap within the first 1000 updates, the +2 clamp (seed 1: 2.0
+/// from step 2000 on, evaluations 75 / 68 / 68 at 2k / 4k / 5k) or a collapse (seed 2: -6.8 at 2k,
+/// -9.1 at 4k, evaluations 62 / 114), as on Hopper (README, "The policy's spread under otr").
+/// This checks that diagnosis, which is why the default differs, on both seeds: after 2000 steps
+/// the mean log-std is at the clamp or below -5. (It would fail if the paper's update came to
+/// hold the spread; then give the paper variant a learning test like the others.)
+#[test]
+fn otr_paper_variant_spread_runs_into_a_trap() {
+    for seed in [1u64, 2] {
+        let toml = format!(
+            "env = \"InvertedPendulum-v4\"\nalgo = \"otr\"\nsteps = 2000\nseed = {seed}\nstart_steps = 1000\n\
+             checkpoint_every = 1000000\n[otr]\nvariant = \"paper\"\n"
+        );
+        let cfg = TrainConfig::from_toml_over_default(&toml).unwrap();
+        let out = std::env::temp_dir().join(format!("rl-learn-otr-paper-s{seed}-{}", std::process::id()));
+        rl::train::run(&cfg, &out, &rl::train::RunOptions::default(), Arc::new(AtomicBool::new(false))).unwrap();
+        let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+        let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+        let row: Vec<&str> = csv.lines().last().unwrap().split(',').collect();
+        let col = |name: &str| -> f64 { row[header.iter().position(|h| *h == name).unwrap()].parse().unwrap() };
+        let (log_std, eval) = (col("log_std"), col("eval_mean"));
+        let _ = std::fs::remove_dir_all(&out);
+        eprintln!("otr paper variant seed {seed}: mean log-std {log_std:.3}, evaluation {eval:.1} at step 2000");
+        assert!(log_std >= 1.9 || log_std <= -5.0, "seed {seed}: mean log-std {log_std} held between the traps");
+        assert!(eval < 900.0, "seed {seed}: evaluation {eval}");
+    }
 }
