@@ -1,14 +1,13 @@
 //! The `rl` command line: `envs`, `describe`, `replay`, `bench sim`; with no subcommand, the
 //! main job (until the learner lands: the env list and a short Hopper rollout summary).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 use std::io::Write;
 
 mod bench;
 mod describe;
 mod replay;
-use rl::util;
 
 #[derive(Parser)]
 #[command(name = "rl", version, about = "MuJoCo locomotion tasks in pure Rust: simulate, replay, benchmark")]
@@ -358,9 +357,4 @@ fn envs(json: bool) -> Result<()> {
         }
     }
     Ok(())
-}
-
-#[allow(dead_code)]
-fn parse_kwargs(s: &str) -> Result<serde_json::Map<String, serde_json::Value>> {
-    util::parse_kwargs(s).context("--kwargs")
 }
