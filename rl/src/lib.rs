@@ -8,6 +8,7 @@ pub mod export;
 pub mod gaussian;
 pub mod nn;
 pub mod onpolicy;
+pub mod plot;
 pub mod policy;
 pub mod rundir;
 pub mod train;

@@ -39,6 +39,20 @@ enum Cmd {
     Train(TrainArgs),
     /// Evaluate a run's policy or any policy file in the export format.
     Eval(EvalArgs),
+    /// Learning curves of runs: a panel per env, a curve per algorithm (mean over seeds, 95% CI).
+    Plot {
+        /// Run directories (each with metrics.csv and config.toml).
+        #[arg(required = true, num_args = 1..)]
+        runs: Vec<std::path::PathBuf>,
+        /// FILE.svg or FILE.png.
+        #[arg(long)]
+        out: std::path::PathBuf,
+        #[arg(long, value_enum, default_value = "steps")]
+        x: rl::plot::XAxis,
+        /// A metrics.csv column.
+        #[arg(long, default_value = "eval_mean")]
+        metric: String,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -71,6 +85,7 @@ fn main() {
         Some(Cmd::Bench { what }) => bench::run(what),
         Some(Cmd::Train(a)) => train(a),
         Some(Cmd::Eval(a)) => eval(a),
+        Some(Cmd::Plot { runs, out, x, metric }) => plot(&runs, &out, x, &metric),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -288,6 +303,15 @@ fn train(a: TrainArgs) -> Result<()> {
     if summary.interrupted {
         std::process::exit(130);
     }
+    Ok(())
+}
+
+fn plot(dirs: &[std::path::PathBuf], out: &std::path::Path, x: rl::plot::XAxis, metric: &str) -> Result<()> {
+    let runs = dirs.iter().map(|d| rl::plot::Run::load(d, metric)).collect::<Result<Vec<_>>>()?;
+    let curves = rl::plot::curves(&runs, x);
+    rl::plot::draw(&curves, metric, x, out)?;
+    let groups: Vec<String> = curves.iter().map(|c| format!("{} {} (n = {})", c.env, c.label, c.seeds)).collect();
+    println!("{}: {}", out.display(), groups.join(", "));
     Ok(())
 }
 

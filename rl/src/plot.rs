@@ -1,0 +1,319 @@
+//! `rl plot`: learning curves of training runs, as the paper's figures draw them. Runs are grouped
+//! by (env, algorithm; otr's variant where the run's config names one); each group is one curve,
+//! the mean over its seeds at every evaluation step with a shaded 95% confidence interval
+//! (Student t over seeds), one panel per env in a grid. A run that stopped early counts at the
+//! steps it reached. SVG or PNG by the output's extension; text in the bundled DejaVu Sans.
+
+use anyhow::{anyhow, bail, Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// What the x axis shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum XAxis {
+    /// Env steps.
+    Steps,
+    /// Wall-clock hours (the mean over a curve's seeds at each step).
+    Wall,
+}
+
+/// One run's metric against its steps and wall seconds, from DIR/metrics.csv and DIR/config.toml.
+#[derive(Debug, Clone)]
+pub struct Run {
+    pub dir: PathBuf,
+    pub env: String,
+    /// The curve it belongs to: the algorithm, with otr's variant in brackets where named.
+    pub label: String,
+    pub steps: Vec<usize>,
+    pub wall_s: Vec<f64>,
+    pub values: Vec<f64>,
+}
+
+impl Run {
+    /// Read `dir`'s config.toml (env, algo, otr.variant) and the column `metric` of its metrics.csv;
+    /// errors name the file, the line or the column.
+    pub fn load(dir: &Path, metric: &str) -> Result<Run> {
+        let cfg_path = dir.join("config.toml");
+        let text = std::fs::read_to_string(&cfg_path).with_context(|| format!("cannot read {}", cfg_path.display()))?;
+        let cfg: toml::Value = toml::from_str(&text).with_context(|| cfg_path.display().to_string())?;
+        let field = |k: &str| cfg.get(k).and_then(|v| v.as_str()).map(str::to_string);
+        let env = field("env").ok_or_else(|| anyhow!("{}: no env", cfg_path.display()))?;
+        let algo = field("algo").ok_or_else(|| anyhow!("{}: no algo", cfg_path.display()))?;
+        let variant = cfg.get("otr").and_then(|o| o.get("variant")).and_then(|v| v.as_str());
+        let label = match variant {
+            Some(v) if algo == "otr" => format!("otr [{v}]"),
+            _ => algo,
+        };
+        let csv_path = dir.join("metrics.csv");
+        let csv = std::fs::read_to_string(&csv_path).with_context(|| format!("cannot read {}", csv_path.display()))?;
+        let mut lines = csv.lines();
+        let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+        let col = |name: &str| {
+            header.iter().position(|h| *h == name).ok_or_else(|| {
+                anyhow!("{}: no column {name:?} (columns: {})", csv_path.display(), header.join(", "))
+            })
+        };
+        let (c_step, c_wall, c_metric) = (col("step")?, col("wall_s")?, col(metric)?);
+        let mut run = Run { dir: dir.to_path_buf(), env, label, steps: vec![], wall_s: vec![], values: vec![] };
+        for (i, line) in lines.enumerate() {
+            let f: Vec<&str> = line.split(',').collect();
+            let num = |c: usize| -> Result<f64> {
+                let s = f.get(c).ok_or_else(|| anyhow!("{}:{}: only {} fields", csv_path.display(), i + 2, f.len()))?;
+                s.parse().map_err(|e| anyhow!("{}:{}: {:?}: {e}", csv_path.display(), i + 2, s))
+            };
+            run.steps.push(num(c_step)? as usize);
+            run.wall_s.push(num(c_wall)?);
+            run.values.push(num(c_metric)?);
+        }
+        if run.steps.is_empty() {
+            bail!("{}: no rows", csv_path.display());
+        }
+        Ok(run)
+    }
+}
+
+/// One group's curve: at each x, the mean over the seeds that reached it and its 95% CI.
+#[derive(Debug, Clone)]
+pub struct Curve {
+    pub env: String,
+    pub label: String,
+    /// Runs in the group (the legend's n).
+    pub seeds: usize,
+    pub x: Vec<f64>,
+    pub mean: Vec<f64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+}
+
+/// The two-sided 95% quantile of Student's t with `df` degrees of freedom.
+pub fn t975(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::NAN,
+        1..=30 => T[df - 1],
+        // Within 0.002 of the exact quantile beyond 30 degrees of freedom.
+        _ => 1.96 + 2.4 / df as f64,
+    }
+}
+
+/// The curves of `runs`, sorted by env then label. Non-finite values (a NaN column) are skipped.
+pub fn curves(runs: &[Run], x_axis: XAxis) -> Vec<Curve> {
+    let mut groups: BTreeMap<(String, String), Vec<&Run>> = BTreeMap::new();
+    for r in runs {
+        groups.entry((r.env.clone(), r.label.clone())).or_default().push(r);
+    }
+    let mut out = Vec::new();
+    for ((env, label), members) in groups {
+        let mut at: BTreeMap<usize, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+        for r in &members {
+            for ((&s, &w), &v) in r.steps.iter().zip(&r.wall_s).zip(&r.values) {
+                if v.is_finite() {
+                    let e = at.entry(s).or_default();
+                    e.0.push(v);
+                    e.1.push(w);
+                }
+            }
+        }
+        let mut c = Curve { env, label, seeds: members.len(), x: vec![], mean: vec![], lo: vec![], hi: vec![] };
+        for (step, (vals, walls)) in at {
+            let n = vals.len() as f64;
+            let mean = vals.iter().sum::<f64>() / n;
+            let half = if vals.len() > 1 {
+                let var = vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+                t975(vals.len() - 1) * (var / n).sqrt()
+            } else {
+                0.0
+            };
+            c.x.push(match x_axis {
+                XAxis::Steps => step as f64,
+                XAxis::Wall => walls.iter().sum::<f64>() / n / 3600.0,
+            });
+            c.mean.push(mean);
+            c.lo.push(mean - half);
+            c.hi.push(mean + half);
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// The bundled font, registered once for plotters' "sans-serif".
+fn register_font() -> Result<()> {
+    static FONT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *FONT.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, include_bytes!("../../assets/fonts/DejaVuSans.ttf"))
+            .is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        bail!("the bundled font does not load")
+    }
+}
+
+/// Pixel size of one panel.
+pub const PANEL: (u32, u32) = (600, 420);
+const TITLE_HEIGHT: u32 = 30;
+
+/// Tableau's ten qualitative colours: distinct on white, the first ones for the first curves.
+const COLORS: [(u8, u8, u8); 10] = [
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+];
+
+/// Draw `curves` of `metric` into `out` (.svg or .png): one panel per env, three to a row.
+pub fn draw(curves: &[Curve], metric: &str, x_axis: XAxis, out: &Path) -> Result<()> {
+    if curves.is_empty() {
+        bail!("nothing to plot");
+    }
+    register_font()?;
+    let envs: Vec<&str> = {
+        let mut e: Vec<&str> = curves.iter().map(|c| c.env.as_str()).collect();
+        e.dedup();
+        e
+    };
+    let cols = envs.len().min(3);
+    let rows = envs.len().div_ceil(cols);
+    let size = (PANEL.0 * cols as u32, PANEL.1 * rows as u32 + TITLE_HEIGHT);
+    let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let err = |e: String| anyhow!("{}: {e}", out.display());
+    match ext.as_str() {
+        "svg" => {
+            let root = SVGBackend::new(out, size).into_drawing_area();
+            draw_on(&root, &envs, (rows, cols), curves, metric, x_axis).map_err(|e| err(e.to_string()))?;
+            root.present().map_err(|e| err(e.to_string()))
+        }
+        "png" => {
+            let root = BitMapBackend::new(out, size).into_drawing_area();
+            draw_on(&root, &envs, (rows, cols), curves, metric, x_axis).map_err(|e| err(e.to_string()))?;
+            root.present().map_err(|e| err(e.to_string()))
+        }
+        _ => bail!("{}: the output must end in .svg or .png", out.display()),
+    }
+}
+
+type DrawResult<DB> = std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+
+fn draw_on<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    envs: &[&str],
+    grid: (usize, usize),
+    curves: &[Curve],
+    metric: &str,
+    x_axis: XAxis,
+) -> DrawResult<DB> {
+    root.fill(&WHITE)?;
+    let (title, body) = root.split_vertically(TITLE_HEIGHT);
+    title.titled(&format!("{metric}: mean over seeds; band: 95% CI (Student t over seeds)"), ("sans-serif", 15))?;
+    let x_desc = match x_axis {
+        XAxis::Steps => "env steps",
+        XAxis::Wall => "wall-clock hours",
+    };
+    for (env, panel) in envs.iter().zip(body.split_evenly(grid)) {
+        let mine: Vec<&Curve> = curves.iter().filter(|c| c.env == *env).collect();
+        let fold = |f: fn(&Curve) -> &Vec<f64>, init: f64, pick: fn(f64, f64) -> f64| {
+            mine.iter().flat_map(|c| f(c).iter().copied()).filter(|v| v.is_finite()).fold(init, pick)
+        };
+        let (x0, x1) = (fold(|c| &c.x, f64::INFINITY, f64::min).min(0.0), fold(|c| &c.x, f64::NEG_INFINITY, f64::max));
+        let (y0, y1) = (fold(|c| &c.lo, f64::INFINITY, f64::min), fold(|c| &c.hi, f64::NEG_INFINITY, f64::max));
+        let pad = ((y1 - y0) * 0.05).max(1e-9);
+        let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
+        let mut chart = ChartBuilder::on(&panel)
+            .caption(*env, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc(metric)
+            .x_labels(6)
+            .y_labels(6)
+            .x_label_formatter(&|v| match x_axis {
+                XAxis::Steps if *v >= 1000.0 => format!("{:.0}k", v / 1000.0),
+                XAxis::Steps => format!("{v:.0}"),
+                XAxis::Wall => format!("{v:.2}"),
+            })
+            .y_label_formatter(&|v| if (y1 - y0).abs() >= 20.0 { format!("{v:.0}") } else { format!("{v:.3}") })
+            .light_line_style(RGBColor(238, 238, 238))
+            .bold_line_style(RGBColor(215, 215, 215))
+            .label_style(("sans-serif", 13))
+            .draw()?;
+        for (i, c) in mine.iter().enumerate() {
+            let (r, g, b) = COLORS[i % COLORS.len()];
+            let color = RGBColor(r, g, b).to_rgba();
+            if c.seeds > 1 {
+                let band: Vec<(f64, f64)> =
+                    c.x.iter().zip(&c.hi).map(|(&x, &y)| (x, y)).chain(c.x.iter().zip(&c.lo).rev().map(|(&x, &y)| (x, y))).collect();
+                chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.2).filled())))?;
+            }
+            chart
+                .draw_series(LineSeries::new(c.x.iter().copied().zip(c.mean.iter().copied()), color.stroke_width(2)))?
+                .label(format!("{} (n = {})", c.label, c.seeds))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .label_font(("sans-serif", 13))
+            .draw()?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(env: &str, label: &str, steps: &[usize], values: &[f64]) -> Run {
+        Run {
+            dir: PathBuf::new(),
+            env: env.into(),
+            label: label.into(),
+            steps: steps.to_vec(),
+            wall_s: steps.iter().map(|&s| s as f64 / 100.0).collect(),
+            values: values.to_vec(),
+        }
+    }
+
+    /// Three seeds of one curve: the mean and the t-interval at each step; a seed that stopped
+    /// early leaves the later points to the others; groups split by env and label.
+    #[test]
+    fn curves_are_means_with_student_t_intervals() {
+        let runs = [
+            run("A-v4", "sac", &[1000, 2000], &[1.0, 10.0]),
+            run("A-v4", "sac", &[1000, 2000], &[2.0, 20.0]),
+            run("A-v4", "sac", &[1000], &[3.0]),
+            run("A-v4", "td3", &[1000], &[5.0]),
+            run("B-v4", "sac", &[1000], &[7.0]),
+        ];
+        let c = curves(&runs, XAxis::Steps);
+        assert_eq!(c.iter().map(|c| (c.env.as_str(), c.label.as_str(), c.seeds)).collect::<Vec<_>>(),
+                   [("A-v4", "sac", 3), ("A-v4", "td3", 1), ("B-v4", "sac", 1)]);
+        let sac = &c[0];
+        assert_eq!((sac.x.as_slice(), sac.mean.as_slice()), (&[1000.0, 2000.0][..], &[2.0, 15.0][..]));
+        // n = 3 at 1000: sd 1, half-width t(2) / sqrt(3); n = 2 at 2000: sd 7.07, t(1) * 5.
+        assert!((sac.hi[0] - 2.0 - 4.303 / 3f64.sqrt()).abs() < 1e-12);
+        assert!((sac.hi[1] - 15.0 - 12.706 * 5.0).abs() < 1e-9 && (sac.lo[1] - 15.0 + 12.706 * 5.0).abs() < 1e-9);
+        assert_eq!((c[1].lo[0], c[1].hi[0]), (5.0, 5.0), "one seed: no interval");
+        let wall = curves(&runs[..2], XAxis::Wall);
+        assert!((wall[0].x[1] - 20.0 / 3600.0).abs() < 1e-12, "hours");
+        assert!((t975(40) - 2.021).abs() < 2e-3 && (t975(120) - 1.980).abs() < 2e-3);
+    }
+}
