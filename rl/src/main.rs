@@ -52,6 +52,9 @@ enum Cmd {
         /// A metrics.csv column.
         #[arg(long, default_value = "eval_mean")]
         metric: String,
+        /// One curve per run instead of the mean over seeds (e.g. to see each seed's log-std).
+        #[arg(long)]
+        each: bool,
     },
     /// Benchmarks.
     Bench {
@@ -85,7 +88,7 @@ fn main() {
         Some(Cmd::Bench { what }) => bench::run(what),
         Some(Cmd::Train(a)) => train(a),
         Some(Cmd::Eval(a)) => eval(a),
-        Some(Cmd::Plot { runs, out, x, metric }) => plot(&runs, &out, x, &metric),
+        Some(Cmd::Plot { runs, out, x, metric, each }) => plot(&runs, &out, x, &metric, each),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -306,10 +309,10 @@ fn train(a: TrainArgs) -> Result<()> {
     Ok(())
 }
 
-fn plot(dirs: &[std::path::PathBuf], out: &std::path::Path, x: rl::plot::XAxis, metric: &str) -> Result<()> {
+fn plot(dirs: &[std::path::PathBuf], out: &std::path::Path, x: rl::plot::XAxis, metric: &str, each: bool) -> Result<()> {
     let runs = dirs.iter().map(|d| rl::plot::Run::load(d, metric)).collect::<Result<Vec<_>>>()?;
-    let curves = rl::plot::curves(&runs, x);
-    rl::plot::draw(&curves, metric, x, out)?;
+    let curves = rl::plot::curves(&runs, x, each);
+    rl::plot::draw(&curves, metric, x, each, out)?;
     let groups: Vec<String> = curves.iter().map(|c| format!("{} {} (n = {})", c.env, c.label, c.seeds)).collect();
     println!("{}: {}", out.display(), groups.join(", "));
     Ok(())

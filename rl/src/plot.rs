@@ -41,10 +41,9 @@ impl Run {
         let field = |k: &str| cfg.get(k).and_then(|v| v.as_str()).map(str::to_string);
         let env = field("env").ok_or_else(|| anyhow!("{}: no env", cfg_path.display()))?;
         let algo = field("algo").ok_or_else(|| anyhow!("{}: no algo", cfg_path.display()))?;
-        let variant = cfg.get("otr").and_then(|o| o.get("variant")).and_then(|v| v.as_str());
-        let label = match variant {
-            Some(v) if algo == "otr" => format!("otr [{v}]"),
-            _ => algo,
+        let label = match cfg.get("otr").filter(|_| algo == "otr") {
+            Some(otr) => otr_label(otr),
+            None => algo,
         };
         let csv_path = dir.join("metrics.csv");
         let csv = std::fs::read_to_string(&csv_path).with_context(|| format!("cannot read {}", csv_path.display()))?;
@@ -71,6 +70,32 @@ impl Run {
             bail!("{}: no rows", csv_path.display());
         }
         Ok(run)
+    }
+}
+
+/// "otr [VARIANT]", with the `[otr]` keys in which the run departs from its variant's preset
+/// (`otr [tr, entropy="none"]`); "otr" for a run from before the variants were named.
+fn otr_label(otr: &toml::Value) -> String {
+    let Some(variant) = otr.get("variant").and_then(|v| v.as_str()) else { return "otr".into() };
+    let presets: toml::Table = toml::from_str(crate::config::OTR_VARIANTS).expect("the embedded otr variants parse");
+    let mut parts = vec![variant.to_string()];
+    if let Some(toml::Value::Table(preset)) = presets.get(variant) {
+        for (k, want) in preset {
+            match otr.get(k) {
+                Some(got) if !same_value(got, want) => parts.push(format!("{k}={got}")),
+                _ => {}
+            }
+        }
+    }
+    format!("otr [{}]", parts.join(", "))
+}
+
+/// TOML values equal, integers and floats compared as numbers at f32 precision (the config's
+/// f32 keys are written out widened).
+fn same_value(a: &toml::Value, b: &toml::Value) -> bool {
+    match (a.as_float().or(a.as_integer().map(|i| i as f64)), b.as_float().or(b.as_integer().map(|i| i as f64))) {
+        (Some(x), Some(y)) => x as f32 == y as f32,
+        _ => a == b,
     }
 }
 
@@ -101,11 +126,16 @@ pub fn t975(df: usize) -> f64 {
     }
 }
 
-/// The curves of `runs`, sorted by env then label. Non-finite values (a NaN column) are skipped.
-pub fn curves(runs: &[Run], x_axis: XAxis) -> Vec<Curve> {
+/// The curves of `runs`, sorted by env then label: one per group, or with `each` one per run
+/// (labelled with its directory's name). Non-finite values (a NaN column) are skipped.
+pub fn curves(runs: &[Run], x_axis: XAxis, each: bool) -> Vec<Curve> {
     let mut groups: BTreeMap<(String, String), Vec<&Run>> = BTreeMap::new();
     for r in runs {
-        groups.entry((r.env.clone(), r.label.clone())).or_default().push(r);
+        let label = match r.dir.file_name().filter(|_| each) {
+            Some(name) => format!("{} {}", r.label, name.to_string_lossy()),
+            None => r.label.clone(),
+        };
+        groups.entry((r.env.clone(), label)).or_default().push(r);
     }
     let mut out = Vec::new();
     for ((env, label), members) in groups {
@@ -174,8 +204,9 @@ const COLORS: [(u8, u8, u8); 10] = [
     (23, 190, 207),
 ];
 
-/// Draw `curves` of `metric` into `out` (.svg or .png): one panel per env, three to a row.
-pub fn draw(curves: &[Curve], metric: &str, x_axis: XAxis, out: &Path) -> Result<()> {
+/// Draw `curves` of `metric` into `out` (.svg or .png): one panel per env, three to a row;
+/// `each` says the curves are single runs (the title says so).
+pub fn draw(curves: &[Curve], metric: &str, x_axis: XAxis, each: bool, out: &Path) -> Result<()> {
     if curves.is_empty() {
         bail!("nothing to plot");
     }
@@ -193,16 +224,34 @@ pub fn draw(curves: &[Curve], metric: &str, x_axis: XAxis, out: &Path) -> Result
     match ext.as_str() {
         "svg" => {
             let root = SVGBackend::new(out, size).into_drawing_area();
-            draw_on(&root, &envs, (rows, cols), curves, metric, x_axis).map_err(|e| err(e.to_string()))?;
+            draw_on(&root, &envs, (rows, cols), curves, metric, x_axis, each).map_err(|e| err(e.to_string()))?;
             root.present().map_err(|e| err(e.to_string()))
         }
         "png" => {
             let root = BitMapBackend::new(out, size).into_drawing_area();
-            draw_on(&root, &envs, (rows, cols), curves, metric, x_axis).map_err(|e| err(e.to_string()))?;
+            draw_on(&root, &envs, (rows, cols), curves, metric, x_axis, each).map_err(|e| err(e.to_string()))?;
             root.present().map_err(|e| err(e.to_string()))
         }
         _ => bail!("{}: the output must end in .svg or .png", out.display()),
     }
+}
+
+/// The legend's corner: the quarter of the panel holding the fewest of the curves' points.
+fn emptiest_corner(curves: &[&Curve], (x0, x1): (f64, f64), (y0, y1): (f64, f64)) -> SeriesLabelPosition {
+    let mut count = [0usize; 4]; // upper left, upper right, lower left, lower right
+    for c in curves {
+        for (i, x) in c.x.iter().enumerate() {
+            for y in [c.lo[i], c.mean[i], c.hi[i]] {
+                let right = (x - x0) / (x1 - x0) > 0.5;
+                let lower = (y - y0) / (y1 - y0) < 0.5;
+                count[usize::from(right) + 2 * usize::from(lower)] += 1;
+            }
+        }
+    }
+    let best = (0..4).min_by_key(|&i| count[i]).unwrap_or(0);
+    [SeriesLabelPosition::UpperLeft, SeriesLabelPosition::UpperRight, SeriesLabelPosition::LowerLeft, SeriesLabelPosition::LowerRight]
+        [best]
+        .clone()
 }
 
 type DrawResult<DB> = std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
@@ -214,10 +263,12 @@ fn draw_on<DB: DrawingBackend>(
     curves: &[Curve],
     metric: &str,
     x_axis: XAxis,
+    each: bool,
 ) -> DrawResult<DB> {
     root.fill(&WHITE)?;
     let (title, body) = root.split_vertically(TITLE_HEIGHT);
-    title.titled(&format!("{metric}: mean over seeds; band: 95% CI (Student t over seeds)"), ("sans-serif", 15))?;
+    let what = if each { "one curve per run" } else { "mean over seeds; band: 95% CI (Student t over seeds)" };
+    title.titled(&format!("{metric}: {what}"), ("sans-serif", 15))?;
     let x_desc = match x_axis {
         XAxis::Steps => "env steps",
         XAxis::Wall => "wall-clock hours",
@@ -268,7 +319,7 @@ fn draw_on<DB: DrawingBackend>(
         }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
+            .position(emptiest_corner(&mine, (x0, x1), (y0 - pad, y1 + pad)))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK.mix(0.4))
             .label_font(("sans-serif", 13))
@@ -294,6 +345,19 @@ mod tests {
 
     /// Three seeds of one curve: the mean and the t-interval at each step; a seed that stopped
     /// early leaves the later points to the others; groups split by env and label.
+    /// A run's otr label names its variant and what it changed of the preset.
+    #[test]
+    fn otr_labels_name_the_variant_and_its_departures() {
+        let cfg = |extra: &str| -> toml::Value {
+            let c = crate::config::TrainConfig::default_config().with_settings(&[extra.to_string()]).unwrap();
+            toml::from_str::<toml::Value>(&c.to_toml()).unwrap()["otr"].clone()
+        };
+        assert_eq!(otr_label(&cfg("seed=2")), "otr [tr]");
+        assert_eq!(otr_label(&cfg("otr.entropy=none")), "otr [tr, entropy=\"none\"]");
+        assert_eq!(otr_label(&cfg("otr.variant=paper")), "otr [paper]");
+        assert_eq!(otr_label(&toml::from_str("gamma = 0.99").unwrap()), "otr");
+    }
+
     #[test]
     fn curves_are_means_with_student_t_intervals() {
         let runs = [
@@ -303,7 +367,7 @@ mod tests {
             run("A-v4", "td3", &[1000], &[5.0]),
             run("B-v4", "sac", &[1000], &[7.0]),
         ];
-        let c = curves(&runs, XAxis::Steps);
+        let c = curves(&runs, XAxis::Steps, false);
         assert_eq!(c.iter().map(|c| (c.env.as_str(), c.label.as_str(), c.seeds)).collect::<Vec<_>>(),
                    [("A-v4", "sac", 3), ("A-v4", "td3", 1), ("B-v4", "sac", 1)]);
         let sac = &c[0];
@@ -312,7 +376,12 @@ mod tests {
         assert!((sac.hi[0] - 2.0 - 4.303 / 3f64.sqrt()).abs() < 1e-12);
         assert!((sac.hi[1] - 15.0 - 12.706 * 5.0).abs() < 1e-9 && (sac.lo[1] - 15.0 + 12.706 * 5.0).abs() < 1e-9);
         assert_eq!((c[1].lo[0], c[1].hi[0]), (5.0, 5.0), "one seed: no interval");
-        let wall = curves(&runs[..2], XAxis::Wall);
+        let wall = curves(&runs[..2], XAxis::Wall, false);
+        let mut named = runs[..2].to_vec();
+        (named[0].dir, named[1].dir) = ("r/sac-s1".into(), "r/sac-s2".into());
+        let each = curves(&named, XAxis::Steps, true);
+        assert_eq!(each.iter().map(|c| (c.label.as_str(), c.seeds)).collect::<Vec<_>>(), [("sac sac-s1", 1), ("sac sac-s2", 1)]);
+        assert_eq!(each[1].mean, [2.0, 20.0]);
         assert!((wall[0].x[1] - 20.0 / 3600.0).abs() < 1e-12, "hours");
         assert!((t975(40) - 2.021).abs() < 2e-3 && (t975(120) - 1.980).abs() < 2e-3);
     }
