@@ -17,7 +17,7 @@ pub struct TrainConfig {
     /// Keyword parameters of the env (as `gymnasium.make` kwargs).
     #[serde(default)]
     pub env_kwargs: serde_json::Map<String, serde_json::Value>,
-    /// "otr" or "sac".
+    /// One of [`ALGOS`]: "otr", "sac", "td3", "ddpg", "ppo", "trpo".
     pub algo: String,
     /// Total env steps.
     pub steps: usize,

@@ -1,5 +1,5 @@
-//! The `rl` command line: `envs`, `describe`, `replay`, `bench sim`; with no subcommand, the
-//! main job (until the learner lands: the env list and a short Hopper rollout summary).
+//! The `rl` command line: `envs`, `describe`, `replay`, `train`, `eval`, `plot`, `bench`; with no
+//! subcommand, the main job: `train` with the embedded default configuration (otr on Hopper-v4).
 
 use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
@@ -10,7 +10,7 @@ mod describe;
 mod replay;
 
 #[derive(Parser)]
-#[command(name = "rl", version, about = "MuJoCo locomotion tasks in pure Rust: simulate, replay, benchmark")]
+#[command(name = "rl", version, about = "MuJoCo locomotion tasks in pure Rust: simulate, train (otr and its baselines), evaluate, plot, benchmark")]
 struct Cli {
     #[command(subcommand)]
     cmd: Option<Cmd>,

@@ -440,14 +440,14 @@ impl OnPolicyCore {
         venv.reset(Some(cfg.seed));
         let (od, ad) = (venv.obs_dim(), venv.action_dim());
         let space = venv.action_space().clone();
-        let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0001);
+        let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::INIT);
         let learner = OnPolicyLearner::new(cfg, od, &space.low, &space.high, k * per_env, &mut init_rng)?;
         let e = cfg.eval_episodes;
         let (gw, eval_gw) = (learner.policy().workspace(k, 1), learner.policy().workspace(e, 1));
         Ok(OnPolicyCore {
             batch: EpochBatch::new(k, per_env, od, ad),
             norm: normalize_obs.then(|| ObsNormalizer::new(od)),
-            act_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0002),
+            act_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::ACT),
             step: 0,
             episodes: 0,
             dropped: 0,

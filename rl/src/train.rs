@@ -54,7 +54,7 @@ impl Learner {
     }
     /// The learner a run of `cfg` starts from: the networks initialised from the run's seed.
     fn for_run(cfg: &TrainConfig, obs_dim: usize, low: &[f64], high: &[f64]) -> Result<Self> {
-        Learner::new(cfg, obs_dim, low, high, &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0001))
+        Learner::new(cfg, obs_dim, low, high, &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::INIT))
     }
 
     /// The policy that is evaluated and exported (its deterministic action is the squashed mean).
@@ -269,8 +269,8 @@ impl Trainer {
             batch,
             pw,
             learner,
-            act_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0002),
-            upd_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_0003),
+            act_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::ACT),
+            upd_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::UPDATE),
             step: 0,
             episodes: 0,
             dropped: 0,

@@ -46,3 +46,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::rename(&tmp, path).with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))?;
     Ok(())
 }
+
+/// The generators a run derives from its seed, each its own stream (`seed ^ constant`): the
+/// networks' initialisation, the actions taken in the envs, the update's minibatches and samples.
+pub mod seed_streams {
+    pub const INIT: u64 = 0x5eed_0001;
+    pub const ACT: u64 = 0x5eed_0002;
+    pub const UPDATE: u64 = 0x5eed_0003;
+}
