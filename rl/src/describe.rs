@@ -34,6 +34,7 @@ pub fn run(id: &str, kwargs: &str, as_json: bool) -> Result<()> {
     let d = json!({"env": id, "timestep": m.opt.timestep, "frame_skip": frame_skip, "obs_dim": env.obs_dim(),
                    "action_dim": env.action_dim(), "nq": m.nq, "nv": m.nv,
                    "integrator": format!("{:?}", m.opt.integrator).to_lowercase(),
+                   "solver": format!("{:?}", m.opt.solver).to_lowercase(),
                    "bodies": bodies, "joints": joints, "actuators": actuators});
     if as_json {
         println!("{d}");

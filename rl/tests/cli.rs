@@ -44,6 +44,7 @@ fn describe_json_has_the_contract_fields() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["timestep"], 0.002);
     assert_eq!(v["frame_skip"], 4);
+    assert_eq!((v["integrator"].as_str(), v["solver"].as_str()), (Some("rk4"), Some("newton")));
     assert_eq!(v["obs_dim"], 11);
     assert_eq!(v["action_dim"], 3);
     let joints = v["joints"].as_array().unwrap();

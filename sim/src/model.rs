@@ -24,6 +24,17 @@ pub enum Integrator {
     Rk4,
 }
 
+/// The constraint solver MuJoCo's model names. Ours solves the same convex problem to
+/// convergence whichever it is (`constraint.rs`); the choice is kept because MuJoCo's solvers stop
+/// at different points (PGS after its iterations, Newton at its tolerance), which is where the
+/// remaining differences from MuJoCo come from, and `rl describe` reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Solver {
+    Newton,
+    Pgs,
+    Cg,
+}
+
 /// Physics options (MuJoCo's `mjOption` subset these models use).
 #[derive(Debug, Clone)]
 pub struct Options {
@@ -36,6 +47,7 @@ pub struct Options {
     pub impratio: f64,
     pub iterations: usize,
     pub tolerance: f64,
+    pub solver: Solver,
 }
 
 /// Joint kinds, as MuJoCo's `mjtJoint` (ball is not used by these robots).
@@ -267,6 +279,16 @@ fn build(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Result<Model, Si
         impratio: side.option.impratio,
         iterations: side.option.iterations,
         tolerance: side.option.tolerance,
+        solver: match side.option.solver.to_ascii_lowercase().as_str() {
+            "newton" => Solver::Newton,
+            "pgs" => Solver::Pgs,
+            "cg" => Solver::Cg,
+            other => {
+                return Err(SimError::Sidecar(format!(
+                    "{origin}: option.solver '{other}' is not one of MuJoCo's (newton, pgs, cg)"
+                )))
+            }
+        },
     };
     if side.option.cone != "pyramidal" {
         return Err(SimError::Sidecar(format!("{origin}: only pyramidal friction cones are supported")));

@@ -216,3 +216,21 @@ fn mass_matrix_is_symmetric_positive_definite_and_bias_is_gravity_at_rest() {
     assert!((d.qfrc_bias[0] - (-(0.3 * 9.81))).abs() < 1e-12, "bias {}", d.qfrc_bias[0]);
     assert!((d.qm[0] - (0.25 + 1e-4)).abs() < 1e-12, "M {}", d.qm[0]);
 }
+
+/// The sidecar's option.solver is MuJoCo's choice, recorded (default newton); a name MuJoCo does
+/// not have is an error naming the field.
+#[test]
+fn sidecar_solver_is_read_and_checked() {
+    let body = format!(
+        "<joint name=\"root\" type=\"floating\"><parent link=\"world\"/><child link=\"ball\"/><origin xyz=\"0 0 1\" rpy=\"0 0 0\"/></joint>{}",
+        link("ball", 1.0, [0.0; 3], [0.1, 0.1, 0.1])
+    );
+    let urdf = format!("<robot name=\"t\"><link name=\"world\"/>{body}</robot>");
+    let side = |solver: &str| format!("{HEADER}{solver}{}", joint("root", "free", ""));
+    let m = Model::from_urdf_str(&urdf, &side(""), "test").unwrap();
+    assert_eq!(m.opt.solver, sim::model::Solver::Newton);
+    let m = Model::from_urdf_str(&urdf, &side("solver = \"PGS\"\n"), "test").unwrap();
+    assert_eq!(m.opt.solver, sim::model::Solver::Pgs);
+    let e = Model::from_urdf_str(&urdf, &side("solver = \"gauss\"\n"), "test").unwrap_err().to_string();
+    assert!(e.contains("option.solver") && e.contains("gauss"), "{e}");
+}
