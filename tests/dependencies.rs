@@ -45,7 +45,9 @@ fn text_of(dirs: &[PathBuf]) -> String {
 /// Whether Rust source `text` refers to crate `name` (as a path, a `use`, or a derive/attribute).
 fn uses(text: &str, name: &str) -> bool {
     let ident = name.replace('-', "_");
-    text.contains(&format!("{ident}::")) || text.contains(&format!("use {ident}")) || text.contains(&format!("extern crate {ident}"))
+    text.contains(&format!("{ident}::"))
+        || text.contains(&format!("use {ident}"))
+        || text.contains(&format!("extern crate {ident}"))
 }
 
 #[test]

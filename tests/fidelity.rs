@@ -44,7 +44,12 @@ fn observation_and_reward_are_mujocos_functions_of_state() {
                 let (ours, theirs) = (&obs[at..at + b.len], &l.next_obs[at..at + b.len]);
                 at += b.len;
                 if b.state_function {
-                    assert!(max_abs_diff(ours, theirs) <= 1e-6, "{name}:{}: {} {ours:?} vs {theirs:?}", l.line_no, b.name);
+                    assert!(
+                        max_abs_diff(ours, theirs) <= 1e-6,
+                        "{name}:{}: {} {ours:?} vs {theirs:?}",
+                        l.line_no,
+                        b.name
+                    );
                 }
             }
             let (reward, terminated, _) = env.evaluate(&l.qpos, &l.action);
@@ -209,7 +214,10 @@ fn onestep_replay_meets_the_targets() {
         let id = name.split(".trace").next().unwrap();
         let got = measure(&name);
         let bound = bounds(id);
-        eprintln!("{id}: {}", Figures::NAMES.iter().zip(got.values()).map(|(n, v)| format!("{n} {v:.2e}")).collect::<Vec<_>>().join(", "));
+        eprintln!(
+            "{id}: {}",
+            Figures::NAMES.iter().zip(got.values()).map(|(n, v)| format!("{n} {v:.2e}")).collect::<Vec<_>>().join(", ")
+        );
         for ((n, g), b) in Figures::NAMES.iter().zip(got.values()).zip(bound.values()) {
             if !(g <= b) {
                 failures.push(format!("{id}: {n} {g:.3e} above its bound {b:.3e}"));

@@ -275,7 +275,10 @@ mod tests {
         let again = d.with_settings(&[format!("otr.variant={}", d.otr.variant)]).unwrap();
         assert_eq!(again.to_toml(), d.to_toml());
         let p = d.with_settings(&["otr.variant=paper".into()]).unwrap();
-        assert_eq!((p.otr.max_kl, p.otr.entropy.as_str(), p.otr.clamp_inward, p.otr.n_action_samples), (0.0, "none", false, 50));
+        assert_eq!(
+            (p.otr.max_kl, p.otr.entropy.as_str(), p.otr.clamp_inward, p.otr.n_action_samples),
+            (0.0, "none", false, 50)
+        );
         assert_eq!((d.otr.variant.as_str(), d.otr.entropy.as_str(), d.otr.clamp_inward), ("tr", "auto", true));
         assert!(d.otr.max_kl > 0.0 && d.otr.max_kl_spread > 0.0);
     }

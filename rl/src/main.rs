@@ -10,7 +10,11 @@ mod describe;
 mod replay;
 
 #[derive(Parser)]
-#[command(name = "rl", version, about = "MuJoCo locomotion tasks in pure Rust: simulate, train (otr and its baselines), evaluate, plot, benchmark")]
+#[command(
+    name = "rl",
+    version,
+    about = "MuJoCo locomotion tasks in pure Rust: simulate, train (otr and its baselines), evaluate, plot, benchmark"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Option<Cmd>,
@@ -309,7 +313,13 @@ fn train(a: TrainArgs) -> Result<()> {
     Ok(())
 }
 
-fn plot(dirs: &[std::path::PathBuf], out: &std::path::Path, x: rl::plot::XAxis, metric: &str, each: bool) -> Result<()> {
+fn plot(
+    dirs: &[std::path::PathBuf],
+    out: &std::path::Path,
+    x: rl::plot::XAxis,
+    metric: &str,
+    each: bool,
+) -> Result<()> {
     let runs = dirs.iter().map(|d| rl::plot::Run::load(d, metric)).collect::<Result<Vec<_>>>()?;
     let curves = rl::plot::curves(&runs, x, each);
     rl::plot::draw(&curves, metric, x, each, out)?;

@@ -50,9 +50,10 @@ impl Run {
         let mut lines = csv.lines();
         let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
         let col = |name: &str| {
-            header.iter().position(|h| *h == name).ok_or_else(|| {
-                anyhow!("{}: no column {name:?} (columns: {})", csv_path.display(), header.join(", "))
-            })
+            header
+                .iter()
+                .position(|h| *h == name)
+                .ok_or_else(|| anyhow!("{}: no column {name:?} (columns: {})", csv_path.display(), header.join(", ")))
         };
         let (c_step, c_wall, c_metric) = (col("step")?, col("wall_s")?, col(metric)?);
         let mut run = Run { dir: dir.to_path_buf(), env, label, steps: vec![], wall_s: vec![], values: vec![] };
@@ -176,8 +177,12 @@ pub fn curves(runs: &[Run], x_axis: XAxis, each: bool) -> Vec<Curve> {
 fn register_font() -> Result<()> {
     static FONT: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *FONT.get_or_init(|| {
-        plotters::style::register_font("sans-serif", FontStyle::Normal, include_bytes!("../../assets/fonts/DejaVuSans.ttf"))
-            .is_ok()
+        plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            include_bytes!("../../assets/fonts/DejaVuSans.ttf"),
+        )
+        .is_ok()
     });
     if ok {
         Ok(())
@@ -249,8 +254,12 @@ fn emptiest_corner(curves: &[&Curve], (x0, x1): (f64, f64), (y0, y1): (f64, f64)
         }
     }
     let best = (0..4).min_by_key(|&i| count[i]).unwrap_or(0);
-    [SeriesLabelPosition::UpperLeft, SeriesLabelPosition::UpperRight, SeriesLabelPosition::LowerLeft, SeriesLabelPosition::LowerRight]
-        [best]
+    [
+        SeriesLabelPosition::UpperLeft,
+        SeriesLabelPosition::UpperRight,
+        SeriesLabelPosition::LowerLeft,
+        SeriesLabelPosition::LowerRight,
+    ][best]
         .clone()
 }
 
@@ -309,7 +318,11 @@ fn draw_on<DB: DrawingBackend>(
             let color = RGBColor(r, g, b).to_rgba();
             if c.seeds > 1 {
                 let band: Vec<(f64, f64)> =
-                    c.x.iter().zip(&c.hi).map(|(&x, &y)| (x, y)).chain(c.x.iter().zip(&c.lo).rev().map(|(&x, &y)| (x, y))).collect();
+                    c.x.iter()
+                        .zip(&c.hi)
+                        .map(|(&x, &y)| (x, y))
+                        .chain(c.x.iter().zip(&c.lo).rev().map(|(&x, &y)| (x, y)))
+                        .collect();
                 chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.2).filled())))?;
             }
             chart
@@ -368,8 +381,10 @@ mod tests {
             run("B-v4", "sac", &[1000], &[7.0]),
         ];
         let c = curves(&runs, XAxis::Steps, false);
-        assert_eq!(c.iter().map(|c| (c.env.as_str(), c.label.as_str(), c.seeds)).collect::<Vec<_>>(),
-                   [("A-v4", "sac", 3), ("A-v4", "td3", 1), ("B-v4", "sac", 1)]);
+        assert_eq!(
+            c.iter().map(|c| (c.env.as_str(), c.label.as_str(), c.seeds)).collect::<Vec<_>>(),
+            [("A-v4", "sac", 3), ("A-v4", "td3", 1), ("B-v4", "sac", 1)]
+        );
         let sac = &c[0];
         assert_eq!((sac.x.as_slice(), sac.mean.as_slice()), (&[1000.0, 2000.0][..], &[2.0, 15.0][..]));
         // n = 3 at 1000: sd 1, half-width t(2) / sqrt(3); n = 2 at 2000: sd 7.07, t(1) * 5.
@@ -380,7 +395,10 @@ mod tests {
         let mut named = runs[..2].to_vec();
         (named[0].dir, named[1].dir) = ("r/sac-s1".into(), "r/sac-s2".into());
         let each = curves(&named, XAxis::Steps, true);
-        assert_eq!(each.iter().map(|c| (c.label.as_str(), c.seeds)).collect::<Vec<_>>(), [("sac sac-s1", 1), ("sac sac-s2", 1)]);
+        assert_eq!(
+            each.iter().map(|c| (c.label.as_str(), c.seeds)).collect::<Vec<_>>(),
+            [("sac sac-s1", 1), ("sac sac-s2", 1)]
+        );
         assert_eq!(each[1].mean, [2.0, 20.0]);
         assert!((wall[0].x[1] - 20.0 / 3600.0).abs() < 1e-12, "hours");
         assert!((t975(40) - 2.021).abs() < 2e-3 && (t975(120) - 1.980).abs() < 2e-3);

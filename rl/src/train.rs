@@ -54,7 +54,13 @@ impl Learner {
     }
     /// The learner a run of `cfg` starts from: the networks initialised from the run's seed.
     fn for_run(cfg: &TrainConfig, obs_dim: usize, low: &[f64], high: &[f64]) -> Result<Self> {
-        Learner::new(cfg, obs_dim, low, high, &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::INIT))
+        Learner::new(
+            cfg,
+            obs_dim,
+            low,
+            high,
+            &mut ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::INIT),
+        )
     }
 
     /// The policy that is evaluated and exported (its deterministic action is the squashed mean).

@@ -40,9 +40,15 @@ fn state(dir: &Path) -> serde_json::Value {
 fn off_policy_fixture_loads_and_resumes() {
     let dir = copy_of("otr-v1", "resume");
     let st = state(&dir);
-    assert_eq!((st["format"].as_str(), st["step"].as_u64(), st["seed"].as_u64()), (Some("rl-checkpoint/1"), Some(400), Some(7)));
+    assert_eq!(
+        (st["format"].as_str(), st["step"].as_u64(), st["seed"].as_u64()),
+        (Some("rl-checkpoint/1"), Some(400), Some(7))
+    );
     let (cfg, learner, buffer) = rl::train::Trainer::checkpointed_learner(&dir, Some(1)).unwrap();
-    assert_eq!((cfg.algo.as_str(), cfg.env.as_str(), cfg.otr.hidden.as_slice()), ("otr", "InvertedPendulum-v4", &[8, 8][..]));
+    assert_eq!(
+        (cfg.algo.as_str(), cfg.env.as_str(), cfg.otr.hidden.as_slice()),
+        ("otr", "InvertedPendulum-v4", &[8, 8][..])
+    );
     assert_eq!(buffer.len(), 400);
     let exported = rl::export::ExportedPolicy::from_policy(learner.policy(), &cfg.env, &cfg.algo);
     let written = rl::export::ExportedPolicy::load(&dir.join("checkpoint/policy.safetensors")).unwrap();

@@ -131,10 +131,14 @@ fn every_subcommand_refuses_bad_input_by_name() {
     std::fs::create_dir_all(&empty_dir).unwrap();
     let out = tmp("never-written");
     let o = out.to_str().unwrap();
-    let (bt, bs, ed) = (bad_type.display().to_string(), bad_toml.display().to_string(), empty_dir.display().to_string());
+    let (bt, bs, ed) =
+        (bad_type.display().to_string(), bad_toml.display().to_string(), empty_dir.display().to_string());
     let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
         (vec!["eval", "--policy", &missing, "--env", "InvertedPendulum-v4"], vec![&missing, "cannot read"]),
-        (vec!["eval", "--policy", &ip_policy, "--env", "Hopper-v4"], vec![&ip_policy, "4 observations", "Hopper-v4 has 11"]),
+        (
+            vec!["eval", "--policy", &ip_policy, "--env", "Hopper-v4"],
+            vec![&ip_policy, "4 observations", "Hopper-v4 has 11"],
+        ),
         (vec!["eval", "--policy", &not_policy, "--env", "InvertedPendulum-v4"], vec![&not_policy, "export format"]),
         (vec!["eval", "--policy", &ip_policy], vec!["--policy needs --env"]),
         (vec!["eval", "--policy", &ip_policy, "--env", "Nope-v1"], vec!["'Nope-v1'"]),
@@ -142,8 +146,14 @@ fn every_subcommand_refuses_bad_input_by_name() {
         (vec!["eval", "--run", &ed], vec![&ed, "config.toml"]),
         (vec!["describe", "--env", "Nope-v1"], vec!["'Nope-v1'"]),
         (vec!["describe", "--env", "Ant-v4", "--kwargs", "{bad"], vec!["--kwargs", "not valid JSON"]),
-        (vec!["describe", "--env", "Ant-v4", "--kwargs", r#"{"use_contact_forcez": true}"#], vec!["Ant-v4", "'use_contact_forcez'"]),
-        (vec!["describe", "--env", "Ant-v4", "--kwargs", r#"{"use_contact_forces": 3}"#], vec!["'use_contact_forces'", "true or false"]),
+        (
+            vec!["describe", "--env", "Ant-v4", "--kwargs", r#"{"use_contact_forcez": true}"#],
+            vec!["Ant-v4", "'use_contact_forcez'"],
+        ),
+        (
+            vec!["describe", "--env", "Ant-v4", "--kwargs", r#"{"use_contact_forces": 3}"#],
+            vec!["'use_contact_forces'", "true or false"],
+        ),
         (vec!["train", "--algo", "nope", "--steps", "10", "--out", o], vec!["'nope'", "sac"]),
         (vec!["train", "--env", "Nope-v1", "--steps", "10", "--out", o], vec!["'Nope-v1'"]),
         (vec!["train", "--set", "steps", "--out", o], vec!["\"steps\"", "KEY=VALUE"]),

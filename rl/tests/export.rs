@@ -24,10 +24,13 @@ impl Reader {
         let tensor = |name: &str| -> Option<(Vec<f64>, Vec<usize>)> {
             let t = header.get(name)?;
             assert_eq!(t["dtype"], "F32", "{name}");
-            let off: Vec<usize> = t["data_offsets"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
+            let off: Vec<usize> =
+                t["data_offsets"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
             let shape = t["shape"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
-            let vals =
-                data[off[0]..off[1]].chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap()) as f64).collect();
+            let vals = data[off[0]..off[1]]
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().unwrap()) as f64)
+                .collect();
             Some((vals, shape))
         };
         let mut layers = Vec::new();
@@ -57,14 +60,19 @@ impl Reader {
         let last = self.layers.len() - 1;
         for (l, (w, b, out, inp)) in self.layers.iter().enumerate() {
             assert_eq!(x.len(), *inp);
-            let mut y: Vec<f64> = (0..*out).map(|o| b[o] + (0..*inp).map(|i| w[o * inp + i] * x[i]).sum::<f64>()).collect();
+            let mut y: Vec<f64> =
+                (0..*out).map(|o| b[o] + (0..*inp).map(|i| w[o * inp + i] * x[i]).sum::<f64>()).collect();
             if l < last {
                 y.iter_mut().for_each(|v| *v = v.max(0.0));
             }
             x = y;
         }
         match self.squash.as_str() {
-            "tanh" => x.iter().enumerate().map(|(i, m)| self.low[i] + (self.high[i] - self.low[i]) * (m.tanh() + 1.0) / 2.0).collect(),
+            "tanh" => x
+                .iter()
+                .enumerate()
+                .map(|(i, m)| self.low[i] + (self.high[i] - self.low[i]) * (m.tanh() + 1.0) / 2.0)
+                .collect(),
             "clip" => x.iter().enumerate().map(|(i, m)| m.clamp(self.low[i], self.high[i])).collect(),
             other => panic!("squash {other}"),
         }
@@ -82,11 +90,13 @@ fn worst(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn off_policy_exports_act_as_the_trainer_does() {
-    for (algo, env) in [("otr", "Hopper-v4"), ("sac", "Walker2d-v4"), ("td3", "HalfCheetah-v4"), ("ddpg", "Swimmer-v4")] {
+    for (algo, env) in [("otr", "Hopper-v4"), ("sac", "Walker2d-v4"), ("td3", "HalfCheetah-v4"), ("ddpg", "Swimmer-v4")]
+    {
         let cfg = TrainConfig::default_config().with_settings(&[format!("algo={algo}"), format!("env={env}")]).unwrap();
         let e = robots::make(env, &Default::default()).unwrap();
         let (od, space) = (e.obs_dim(), e.action_space().clone());
-        let learner = rl::train::Learner::new(&cfg, od, &space.low, &space.high, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
+        let learner =
+            rl::train::Learner::new(&cfg, od, &space.low, &space.high, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
         let policy = learner.policy();
         let rows = 16;
         let mut rng = ChaCha8Rng::seed_from_u64(2);

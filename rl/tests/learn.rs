@@ -34,7 +34,10 @@ fn run(algo: &str, seed: u64, budget: usize, extra: &str) -> (f64, usize) {
     assert_eq!((p.obs_dim(), p.act_dim()), (4, 1));
     let _ = std::fs::remove_dir_all(&out);
     let best = s.best_eval.unwrap();
-    eprintln!("{algo} {extra:?} seed {seed}: best {best:.1} at step {last_step} of {budget}, {:.0} s", t0.elapsed().as_secs_f64());
+    eprintln!(
+        "{algo} {extra:?} seed {seed}: best {best:.1} at step {last_step} of {budget}, {:.0} s",
+        t0.elapsed().as_secs_f64()
+    );
     (best, last_step)
 }
 

@@ -30,7 +30,8 @@ fn fake_run(name: &str, env: &str, algo: &str, values: &[f64]) -> PathBuf {
 
 /// (stroke colour, points) of every polyline in `svg` with more than two points.
 fn polylines(svg: &str) -> Vec<(String, Vec<(f64, f64)>)> {
-    svg.split("<polyline").skip(1)
+    svg.split("<polyline")
+        .skip(1)
         .filter_map(|p| {
             let attr = |k: &str| p.split(&format!("{k}=\"")).nth(1).map(|r| r.split('"').next().unwrap().to_string());
             let pts: Vec<(f64, f64)> = attr("points")?
@@ -59,7 +60,8 @@ fn curves_pass_through_the_means_and_bands_mark_several_seeds() {
     let b = fake_run("sac-s2", "Toy-v0", "sac", &[100.0, 300.0, 200.0, 500.0, 800.0]);
     let c = fake_run("td3-s1", "Toy-v0", "td3", &[50.0, 60.0, 900.0]);
     let out = tmp("out").join("curves.svg");
-    let r = rl(&["plot", a.to_str().unwrap(), b.to_str().unwrap(), c.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let r =
+        rl(&["plot", a.to_str().unwrap(), b.to_str().unwrap(), c.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let svg = std::fs::read_to_string(&out).unwrap();
     let lines = polylines(&svg);
@@ -84,7 +86,8 @@ fn curves_pass_through_the_means_and_bands_mark_several_seeds() {
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
-    let (w, h) = (u32::from_be_bytes(bytes[16..20].try_into().unwrap()), u32::from_be_bytes(bytes[20..24].try_into().unwrap()));
+    let (w, h) =
+        (u32::from_be_bytes(bytes[16..20].try_into().unwrap()), u32::from_be_bytes(bytes[20..24].try_into().unwrap()));
     assert_eq!((w, h), (rl::plot::PANEL.0, rl::plot::PANEL.1 + 30), "one panel and the title");
 }
 
@@ -96,9 +99,18 @@ fn bad_input_names_the_file_or_column() {
     let out = tmp("bad").join("x.svg");
     let o = out.to_str().unwrap();
     let cases: Vec<(Vec<&str>, Vec<String>)> = vec![
-        (vec!["plot", empty.to_str().unwrap(), "--out", o], vec![Path::new(&empty).join("metrics.csv").display().to_string()]),
-        (vec!["plot", good.to_str().unwrap(), "--metric", "nope", "--out", o], vec!["\"nope\"".into(), "metrics.csv".into()]),
-        (vec!["plot", good.to_str().unwrap(), "--out", "/tmp/x.jpeg"], vec!["/tmp/x.jpeg".into(), ".svg or .png".into()]),
+        (
+            vec!["plot", empty.to_str().unwrap(), "--out", o],
+            vec![Path::new(&empty).join("metrics.csv").display().to_string()],
+        ),
+        (
+            vec!["plot", good.to_str().unwrap(), "--metric", "nope", "--out", o],
+            vec!["\"nope\"".into(), "metrics.csv".into()],
+        ),
+        (
+            vec!["plot", good.to_str().unwrap(), "--out", "/tmp/x.jpeg"],
+            vec!["/tmp/x.jpeg".into(), ".svg or .png".into()],
+        ),
     ];
     for (args, want) in cases {
         let r = rl(&args);

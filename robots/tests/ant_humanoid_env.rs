@@ -87,7 +87,10 @@ fn humanoid_falls_and_terminates() {
     loop {
         let s = env.step(&[0.0; 17]).unwrap();
         steps += 1;
-        assert!(!s.info.unstable && s.obs.iter().all(|x| x.is_finite()), "the instability guard fired or an observation is not finite");
+        assert!(
+            !s.info.unstable && s.obs.iter().all(|x| x.is_finite()),
+            "the instability guard fired or an observation is not finite"
+        );
         if s.terminated {
             assert!(env.state().0[2] <= 1.0);
             break;

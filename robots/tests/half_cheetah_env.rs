@@ -138,6 +138,9 @@ fn never_terminates_and_truncates_at_1000_steps() {
         let s = env.step(&a).unwrap();
         assert!(!s.terminated);
         assert_eq!(s.truncated, i == 1000, "step {i}");
-        assert!(!s.info.unstable && s.obs.iter().all(|x| x.is_finite()), "the instability guard fired or an observation is not finite");
+        assert!(
+            !s.info.unstable && s.obs.iter().all(|x| x.is_finite()),
+            "the instability guard fired or an observation is not finite"
+        );
     }
 }

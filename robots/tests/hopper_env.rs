@@ -78,7 +78,10 @@ fn episodes_truncate_at_1000_steps() {
         let s = env.step(&[0.0; 3]).unwrap();
         assert!(!s.terminated);
         assert_eq!(s.truncated, i == 1000, "step {i}");
-        assert!(!s.info.unstable && s.obs.iter().all(|x| x.is_finite()), "the instability guard fired or an observation is not finite");
+        assert!(
+            !s.info.unstable && s.obs.iter().all(|x| x.is_finite()),
+            "the instability guard fired or an observation is not finite"
+        );
     }
 }
 
