@@ -66,7 +66,7 @@ fn one() -> usize {
 pub const OTR_VARIANTS: &str = include_str!("otr_variants.toml");
 
 /// The `[otr]` keys of the preset `name`.
-fn otr_variant(name: &str) -> Result<toml::Value> {
+pub(crate) fn otr_variant(name: &str) -> Result<toml::Value> {
     let all: toml::Table = toml::from_str(OTR_VARIANTS).expect("the embedded otr variants parse");
     match all.get(name) {
         Some(v) => Ok(v.clone()),

@@ -78,10 +78,9 @@ impl Run {
 /// (`otr [tr, entropy="none"]`); "otr" for a run from before the variants were named.
 fn otr_label(otr: &toml::Value) -> String {
     let Some(variant) = otr.get("variant").and_then(|v| v.as_str()) else { return "otr".into() };
-    let presets: toml::Table = toml::from_str(crate::config::OTR_VARIANTS).expect("the embedded otr variants parse");
     let mut parts = vec![variant.to_string()];
-    if let Some(toml::Value::Table(preset)) = presets.get(variant) {
-        for (k, want) in preset {
+    if let Ok(toml::Value::Table(preset)) = crate::config::otr_variant(variant) {
+        for (k, want) in &preset {
             match otr.get(k) {
                 Some(got) if !same_value(got, want) => parts.push(format!("{k}={got}")),
                 _ => {}

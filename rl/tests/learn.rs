@@ -13,14 +13,13 @@ use std::sync::Arc;
 
 /// Train `algo` on InvertedPendulum-v4 with seed `seed` for at most `budget` env steps; returns
 /// the best evaluation and the step of the last row.
-fn run(algo: &str, seed: u64, budget: usize, extra: &str) -> (f64, usize) {
+fn run(algo: &str, seed: u64, budget: usize) -> (f64, usize) {
     let toml = format!(
         "env = \"InvertedPendulum-v4\"\nalgo = \"{algo}\"\nsteps = {budget}\nseed = {seed}\nstart_steps = 1000\n\
-         checkpoint_every = 1000000\nstop_at_return = 900.0\n{extra}"
+         checkpoint_every = 1000000\nstop_at_return = 900.0\n"
     );
     let cfg = TrainConfig::from_toml_over_default(&toml).unwrap();
-    let tag = if extra.is_empty() { String::new() } else { format!("-{:x}", extra.len()) };
-    let out = std::env::temp_dir().join(format!("rl-learn-{algo}{tag}-s{seed}-{}", std::process::id()));
+    let out = std::env::temp_dir().join(format!("rl-learn-{algo}-s{seed}-{}", std::process::id()));
     let t0 = std::time::Instant::now();
     let s = rl::train::run(&cfg, &out, &rl::train::RunOptions::default(), Arc::new(AtomicBool::new(false))).unwrap();
     for f in ["config.toml", "metrics.csv", "policy.safetensors", "best.safetensors"] {
@@ -35,48 +34,48 @@ fn run(algo: &str, seed: u64, budget: usize, extra: &str) -> (f64, usize) {
     let _ = std::fs::remove_dir_all(&out);
     let best = s.best_eval.unwrap();
     eprintln!(
-        "{algo} {extra:?} seed {seed}: best {best:.1} at step {last_step} of {budget}, {:.0} s",
+        "{algo} seed {seed}: best {best:.1} at step {last_step} of {budget}, {:.0} s",
         t0.elapsed().as_secs_f64()
     );
     (best, last_step)
 }
 
-fn learns(algo: &str, seed: u64, budget: usize, extra: &str) {
-    let (best, step) = run(algo, seed, budget, extra);
-    assert!(best >= 900.0, "{algo} {extra:?} seed {seed}: best evaluation {best} by step {step}");
+fn learns(algo: &str, seed: u64, budget: usize) {
+    let (best, step) = run(algo, seed, budget);
+    assert!(best >= 900.0, "{algo} seed {seed}: best evaluation {best} by step {step}");
 }
 
 // sac (SB3's defaults): solved at 16k / 18k steps (seeds 1 / 2).
 #[test]
 fn sac_learns_inverted_pendulum_seed_1() {
-    learns("sac", 1, 30_000, "");
+    learns("sac", 1, 30_000);
 }
 
 #[test]
 fn sac_learns_inverted_pendulum_seed_2() {
-    learns("sac", 2, 30_000, "");
+    learns("sac", 2, 30_000);
 }
 
 // otr's default (the `tr` variant): solved at 8k / 8k steps.
 #[test]
 fn otr_learns_inverted_pendulum_seed_1() {
-    learns("otr", 1, 20_000, "");
+    learns("otr", 1, 20_000);
 }
 
 #[test]
 fn otr_learns_inverted_pendulum_seed_2() {
-    learns("otr", 2, 20_000, "");
+    learns("otr", 2, 20_000);
 }
 
 // ddpg (Spinning Up's defaults): solved at 16k / 18k steps.
 #[test]
 fn ddpg_learns_inverted_pendulum_seed_1() {
-    learns("ddpg", 1, 30_000, "");
+    learns("ddpg", 1, 30_000);
 }
 
 #[test]
 fn ddpg_learns_inverted_pendulum_seed_2() {
-    learns("ddpg", 2, 30_000, "");
+    learns("ddpg", 2, 30_000);
 }
 
 // td3 with Spinning Up's defaults: solved at 28k / 26k steps. Its actor and target networks move
@@ -84,12 +83,12 @@ fn ddpg_learns_inverted_pendulum_seed_2() {
 // as ddpg's, and it needs about that much longer (with updates_per_step = 2 it solved at 12k).
 #[test]
 fn td3_learns_inverted_pendulum_seed_1() {
-    learns("td3", 1, 40_000, "");
+    learns("td3", 1, 40_000);
 }
 
 #[test]
 fn td3_learns_inverted_pendulum_seed_2() {
-    learns("td3", 2, 40_000, "");
+    learns("td3", 2, 40_000);
 }
 
 /// otr's paper variant (Algorithm 1 and Table I as written) does not learn InvertedPendulum-v4:
