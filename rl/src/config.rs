@@ -2,6 +2,7 @@
 //! per algorithm with its hyperparameters. The embedded default (`default.toml`) is the main
 //! job's; `--config FILE.toml` overrides it key by key, and command-line flags override both.
 
+use crate::algo::trust_pcl::TrustPclConfig;
 use crate::algo::{ddpg::DdpgConfig, otr::OtrConfig, ppo::PpoConfig, sac::SacConfig, td3::Td3Config, trpo::TrpoConfig};
 use crate::algo::{Algo, EpochSettings, Family};
 use anyhow::{bail, Context, Result};
@@ -38,6 +39,7 @@ pub struct TrainConfig {
     pub eval_every: usize,
     pub eval_episodes: usize,
     pub checkpoint_every: usize,
+    /// Replay capacity of the off-policy algorithms (trust-pcl has its own, `trust-pcl.buffer_size`).
     pub buffer_size: usize,
     /// Threads for the matrix products (0: all cores).
     pub threads: usize,
@@ -56,6 +58,8 @@ pub struct TrainConfig {
     pub ppo: PpoConfig,
     #[serde(default)]
     pub trpo: TrpoConfig,
+    #[serde(default, rename = "trust-pcl")]
+    pub trust_pcl: TrustPclConfig,
 }
 
 fn one() -> usize {
@@ -168,6 +172,7 @@ impl TrainConfig {
             bail!("buffer_size must be at least envs");
         }
         self.otr.validate().map_err(anyhow::Error::msg)?;
+        self.trust_pcl.validate().map_err(anyhow::Error::msg)?;
         if self.batch_size() == 0 {
             bail!("{}: batch_size / steps_per_epoch must be positive", self.algo);
         }

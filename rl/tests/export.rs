@@ -134,7 +134,7 @@ fn on_policy_exports_act_as_the_trainer_does() {
     let mut gw = policy.workspace(rows, 1);
     let mut ours = vec![0.0f64; rows * policy.act_dim];
     policy.act_deterministic(&mut gw, &normalised, &mut ours);
-    for (algo, norm) in [("ppo", Some((&mean[..], &std[..]))), ("trpo", None)] {
+    for (algo, norm) in [("ppo", Some((&mean[..], &std[..]))), ("trpo", None), ("trust-pcl", None)] {
         let reader = Reader::parse(&policy.export(env, algo, norm).to_bytes().unwrap());
         assert_eq!(reader.squash, "clip");
         let mut raw_ours = vec![0.0f64; rows * policy.act_dim];

@@ -1,4 +1,5 @@
-//! Learning checks in CI: every off-policy algorithm with its defaults (otr's default variant)
+//! Learning checks in CI: every off-policy algorithm with its defaults (otr's default variant;
+//! trust-pcl with smaller networks)
 //! reaches an evaluation return >= 900 on InvertedPendulum-v4 on seeds 1 and 2,
 //! within a budget of env steps per algorithm (`start_steps` 1000; evaluation every 2000 steps
 //! over 10 deterministic episodes; the run stops at the first evaluation >= 900), and the run
@@ -11,12 +12,12 @@ use rl::config::TrainConfig;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-/// Train `algo` on InvertedPendulum-v4 with seed `seed` for at most `budget` env steps; returns
-/// the best evaluation and the step of the last row.
-fn run(algo: &str, seed: u64, budget: usize) -> (f64, usize) {
+/// Train `algo` on InvertedPendulum-v4 with seed `seed` for at most `budget` env steps, with the
+/// TOML `extra` over the defaults; returns the best evaluation and the step of the last row.
+fn run(algo: &str, seed: u64, budget: usize, extra: &str) -> (f64, usize) {
     let toml = format!(
         "env = \"InvertedPendulum-v4\"\nalgo = \"{algo}\"\nsteps = {budget}\nseed = {seed}\nstart_steps = 1000\n\
-         checkpoint_every = 1000000\nstop_at_return = 900.0\n"
+         checkpoint_every = 1000000\nstop_at_return = 900.0\n{extra}"
     );
     let cfg = TrainConfig::from_toml_over_default(&toml).unwrap();
     let out = std::env::temp_dir().join(format!("rl-learn-{algo}-s{seed}-{}", std::process::id()));
@@ -41,7 +42,11 @@ fn run(algo: &str, seed: u64, budget: usize) -> (f64, usize) {
 }
 
 fn learns(algo: &str, seed: u64, budget: usize) {
-    let (best, step) = run(algo, seed, budget);
+    learns_with(algo, seed, budget, "");
+}
+
+fn learns_with(algo: &str, seed: u64, budget: usize, extra: &str) {
+    let (best, step) = run(algo, seed, budget, extra);
     assert!(best >= 900.0, "{algo} seed {seed}: best evaluation {best} by step {step}");
 }
 
@@ -54,6 +59,20 @@ fn sac_learns_inverted_pendulum_seed_1() {
 #[test]
 fn sac_learns_inverted_pendulum_seed_2() {
     learns("sac", 2, 30_000);
+}
+
+// trust-pcl with the authors' MuJoCo defaults but 64x64 networks: solved at 142k / 142k steps
+// (seeds 1 / 2; 2026-12-18, AMD EPYC Zen 1: 110 / 116 s with three training runs sharing the two
+// cores). With its 256x256 defaults it solves at 94k / 96k, at about 10x the compute per step
+// (too slow for CI: README, "Trust-PCL").
+#[test]
+fn trust_pcl_learns_inverted_pendulum_seed_1() {
+    learns_with("trust-pcl", 1, 210_000, "[trust-pcl]\nhidden = [64, 64]\n");
+}
+
+#[test]
+fn trust_pcl_learns_inverted_pendulum_seed_2() {
+    learns_with("trust-pcl", 2, 210_000, "[trust-pcl]\nhidden = [64, 64]\n");
 }
 
 // otr's default (the `tr` variant): solved at 8k / 8k steps.

@@ -1,6 +1,7 @@
 //! `rl train --resume DIR`: a run stopped at a checkpoint and resumed takes the same next steps
 //! as the run that was never stopped (same policy file bit for bit, same metrics rows but for the
-//! clock), for every algorithm (on-policy ones checkpoint at epoch boundaries), with two
+//! clock), for every algorithm (on-policy ones checkpoint at epoch boundaries; trust-pcl between
+//! two of its updates), with two
 //! vectorised envs mid-episode at the checkpoint.
 
 use std::path::Path;
@@ -156,6 +157,47 @@ fn ppo_resume_takes_the_same_next_steps() {
 #[test]
 fn trpo_resume_takes_the_same_next_steps() {
     check_on_policy("trpo");
+}
+
+/// trust-pcl: windows of 3 steps over two envs, updates every 10 env steps from step 200; the
+/// checkpoint at 800 lands between two updates with the envs mid-episode, and lambda's
+/// episodes, the prior and the lagged value must come back exactly.
+#[test]
+fn trust_pcl_resume_takes_the_same_next_steps() {
+    let tmp = std::env::temp_dir().join(format!("rl-resume-trust-pcl-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    let cfg = tmp.join("cfg.toml");
+    std::fs::write(
+        &cfg,
+        "env = \"InvertedPendulum-v4\"\nalgo = \"trust-pcl\"\nseed = 3\nenvs = 2\neval_every = 400\neval_episodes = 2\n\
+         threads = 1\n[trust-pcl]\nbatch_size = 32\nrollout = 3\nhidden = [32, 32]\nlearning_starts = 200\n\
+         buffer_size = 1000\nenv_steps_per_update = 6\n",
+    )
+    .unwrap();
+    let (whole, split) = (tmp.join("whole"), tmp.join("split"));
+    let c = cfg.to_str().unwrap();
+    ok(&["train", "--config", c, "--steps", "1600", "--out", whole.to_str().unwrap(), "--quiet"]);
+    ok(&["train", "--config", c, "--steps", "800", "--out", split.to_str().unwrap(), "--quiet"]);
+    assert!(split.join("checkpoint/learner.safetensors").is_file() && split.join("checkpoint/buffer.bin").is_file());
+    let state = std::fs::read_to_string(split.join("checkpoint/state.json")).unwrap();
+    assert!(state.contains("rl-pcl-checkpoint/1"), "{state}");
+    let before = std::fs::read_to_string(split.join("metrics.csv")).unwrap();
+    assert!(before.starts_with("step,wall_s,eval_mean,eval_std,v_loss,pi_loss,lambda,"), "{before}");
+    let bench = rl(&["bench", "update", "--run", split.to_str().unwrap(), "--updates", "3", "--json"]);
+    assert!(bench.status.success(), "bench update --run: {}", String::from_utf8_lossy(&bench.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&bench.stdout).expect("one JSON object");
+    assert_eq!((v["algo"].as_str(), v["rollout"].as_u64()), (Some("trust-pcl"), Some(3)), "{v}");
+    assert_eq!(std::fs::read_to_string(split.join("metrics.csv")).unwrap(), before);
+    reseed_config(&split);
+    resume_following_checkpoint(&split);
+    assert_eq!(rows(&whole).len(), 4);
+    assert_eq!(rows(&split), rows(&whole), "trust-pcl: metrics after the resume differ");
+    let load = |d: &Path| rl::format::ExportedPolicy::load(&d.join("policy.safetensors")).unwrap();
+    let (a, b) = (load(&whole), load(&split));
+    assert!(a.layers == b.layers, "trust-pcl: the resumed run's policy differs from the uninterrupted run's");
+    assert_eq!(a.squash, "clip");
+    let _ = std::fs::remove_dir_all(&tmp);
 }
 
 #[test]

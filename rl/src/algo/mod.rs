@@ -1,7 +1,9 @@
 //! The algorithms, one file each, behind the trait of their family:
 //! - [`OffPolicy`] learns from replay-buffer batches, one gradient step per env step:
 //!   [`otr`] (the paper's off-policy trust region), [`sac`], [`td3`], [`ddpg`];
-//! - [`OnPolicy`] learns from epochs of fresh experience: [`ppo`], [`trpo`].
+//! - [`OnPolicy`] learns from epochs of fresh experience: [`ppo`], [`trpo`];
+//! - [`PathConsistency`] learns from windows of consecutive replayed transitions, one update
+//!   per few env steps: [`trust_pcl`].
 //!
 //! The run loop ([`crate::run`]) knows only these traits; [`registry`] maps each `--algo` name to
 //! its family and constructor. Shared pieces: [`TwinQ`] (off-policy critics), [`ValueFunction`]
@@ -15,6 +17,7 @@ pub mod sac;
 pub mod stats;
 pub mod td3;
 pub mod trpo;
+pub mod trust_pcl;
 pub mod twin_q;
 pub mod value;
 
@@ -23,11 +26,12 @@ pub(crate) mod testutil;
 
 pub use registry::{Algo, Family, Learner};
 pub use stats::{Diagnostics, UpdateStats};
+pub use trust_pcl::TrustPcl;
 pub(crate) use twin_q::regress_one;
 pub use twin_q::TwinQ;
 pub use value::ValueFunction;
 
-use crate::data::{Batch, EpochBatch};
+use crate::data::{Batch, EpochBatch, WindowBatch};
 use crate::format::Checkpointed;
 use crate::policy::{DiagGaussian, PolicyWorkspace, SquashedGaussian};
 use rand_chacha::ChaCha8Rng;
@@ -40,6 +44,27 @@ pub trait Section {
     fn epoch(&self) -> Option<EpochSettings> {
         None
     }
+    /// How a path-consistency algorithm's windows are replayed (None otherwise).
+    fn windows(&self) -> Option<WindowSettings> {
+        None
+    }
+}
+
+/// How a path-consistency algorithm's experience is stored and replayed (its section's keys).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowSettings {
+    /// Windows per update.
+    pub batch_size: usize,
+    /// Transitions per window (d).
+    pub rollout: usize,
+    /// Env steps (over all envs) between updates.
+    pub env_steps_per_update: usize,
+    /// Replay capacity in transitions.
+    pub buffer_size: usize,
+    /// Recency weighting per update of a transition's age.
+    pub replay_alpha: f64,
+    /// No update before the buffer holds this many transitions.
+    pub learning_starts: usize,
 }
 
 /// How an on-policy algorithm's epochs are collected and closed (its section's keys).
@@ -66,6 +91,18 @@ pub trait OffPolicy: Checkpointed + Send {
     }
     /// One gradient step on `batch`.
     fn update(&mut self, batch: &Batch, rng: &mut ChaCha8Rng) -> UpdateStats;
+}
+
+/// An algorithm that learns from windows of consecutive replayed transitions (path consistency):
+/// the run loop samples from [`PathConsistency::policy`], stores the transitions, reports every
+/// finished episode and calls [`PathConsistency::update`] with sampled windows.
+pub trait PathConsistency: Checkpointed + Send {
+    /// The policy that acts, is evaluated and exported (deterministic action clip(mu)).
+    fn policy(&self) -> &DiagGaussian;
+    /// An episode of the behaviour policy ended after `len` steps with return `ret`.
+    fn episode_ended(&mut self, ret: f64, len: usize);
+    /// One gradient step on `batch`.
+    fn update(&mut self, batch: &WindowBatch) -> UpdateStats;
 }
 
 /// An algorithm that learns from an epoch of fresh experience: the run loop samples from

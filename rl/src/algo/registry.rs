@@ -2,7 +2,8 @@
 //! constructor. Adding an algorithm is its file in `algo/`, its entry here and its `[section]` in
 //! the configuration.
 
-use super::{ddpg::Ddpg, otr::Otr, ppo::Ppo, sac::Sac, td3::Td3, trpo::Trpo, OffPolicy, OnPolicy};
+use super::{ddpg::Ddpg, otr::Otr, ppo::Ppo, sac::Sac, td3::Td3, trpo::Trpo, trust_pcl::TrustPcl};
+use super::{OffPolicy, OnPolicy, PathConsistency};
 use crate::config::TrainConfig;
 use anyhow::Result;
 use rand_chacha::ChaCha8Rng;
@@ -18,6 +19,9 @@ pub enum Algo {
     Ddpg,
     Ppo,
     Trpo,
+    #[value(name = "trust-pcl")]
+    #[serde(rename = "trust-pcl")]
+    TrustPcl,
 }
 
 /// How an algorithm gathers its experience.
@@ -27,10 +31,13 @@ pub enum Family {
     OffPolicy,
     /// Epochs of `steps_per_epoch` fresh env steps; one update per epoch.
     OnPolicy,
+    /// A replay buffer of windows of consecutive transitions; one update per
+    /// `env_steps_per_update` env steps.
+    PathConsistency,
 }
 
 impl Algo {
-    pub const ALL: [Algo; 6] = [Algo::Otr, Algo::Sac, Algo::Td3, Algo::Ddpg, Algo::Ppo, Algo::Trpo];
+    pub const ALL: [Algo; 7] = [Algo::Otr, Algo::Sac, Algo::Td3, Algo::Ddpg, Algo::Ppo, Algo::Trpo, Algo::TrustPcl];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -40,6 +47,7 @@ impl Algo {
             Algo::Ddpg => "ddpg",
             Algo::Ppo => "ppo",
             Algo::Trpo => "trpo",
+            Algo::TrustPcl => "trust-pcl",
         }
     }
 
@@ -47,6 +55,7 @@ impl Algo {
         match self {
             Algo::Otr | Algo::Sac | Algo::Td3 | Algo::Ddpg => Family::OffPolicy,
             Algo::Ppo | Algo::Trpo => Family::OnPolicy,
+            Algo::TrustPcl => Family::PathConsistency,
         }
     }
 
@@ -59,6 +68,7 @@ impl Algo {
             Algo::Ddpg => &cfg.ddpg,
             Algo::Ppo => &cfg.ppo,
             Algo::Trpo => &cfg.trpo,
+            Algo::TrustPcl => &cfg.trust_pcl,
         }
     }
 
@@ -93,6 +103,7 @@ impl std::fmt::Display for Algo {
 pub enum Learner {
     Off(Box<dyn OffPolicy>),
     On(Box<dyn OnPolicy>),
+    Pcl(Box<dyn PathConsistency>),
 }
 
 impl Learner {
@@ -120,10 +131,11 @@ impl Learner {
             Algo::Ddpg => Learner::Off(Box::new(Ddpg::new(cfg.ddpg.clone(), od, lo, hi, rng))),
             Algo::Ppo => Learner::On(Box::new(Ppo::new(cfg.ppo.clone(), od, lo, hi, rows, threads, rng))),
             Algo::Trpo => Learner::On(Box::new(Trpo::new(cfg.trpo.clone(), od, lo, hi, rows, threads, rng))),
+            Algo::TrustPcl => Learner::Pcl(Box::new(TrustPcl::new(cfg.trust_pcl.clone(), od, lo, hi, threads, rng))),
         })
     }
 
-    /// The off-policy learner of `cfg` (an error for ppo and trpo).
+    /// The off-policy learner of `cfg` (an error for the other families).
     pub fn off_policy(
         cfg: &TrainConfig,
         obs_dim: usize,
@@ -133,7 +145,24 @@ impl Learner {
     ) -> Result<Box<dyn OffPolicy>> {
         match Learner::new(cfg, obs_dim, low, high, 0, rng)? {
             Learner::Off(l) => Ok(l),
-            Learner::On(_) => anyhow::bail!("{} is not an off-policy algorithm", cfg.algo),
+            _ => anyhow::bail!("{} is not an off-policy algorithm", cfg.algo),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::ValueEnum;
+
+    /// config.toml, `--algo` and metrics all spell an algorithm by its one name.
+    #[test]
+    fn every_spelling_of_an_algorithm_is_its_name() {
+        for a in Algo::ALL {
+            let toml = toml::to_string(&std::collections::BTreeMap::from([("algo", a)])).unwrap();
+            assert_eq!(toml.trim(), format!("algo = \"{}\"", a.name()));
+            assert_eq!(a.to_possible_value().unwrap().get_name(), a.name());
+            assert_eq!(Algo::from_name(a.name()).unwrap(), a);
         }
     }
 }

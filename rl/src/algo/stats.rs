@@ -3,7 +3,8 @@
 /// What an update reports (written to metrics.csv). The first five fields are the columns
 /// after `eval_std`; their names there follow the family ([`crate::run::log::csv_header`]):
 /// off-policy `q_loss, pi_loss, scale, log_std, mean_q`, on-policy
-/// `v_loss, pi_loss, kl_update, log_std, mean_v`.
+/// `v_loss, pi_loss, kl_update, log_std, mean_v`, path-consistency (trust-pcl) `v_loss, pi_loss,
+/// lambda, log_std, mean_v`.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct UpdateStats {
     /// The critics' mean regression loss (off-policy); the value function's last loss (on-policy).

@@ -37,7 +37,8 @@ pub enum BenchCmd {
         json: bool,
     },
     /// Gradient steps per second of an off-policy algorithm, one env step per update included;
-    /// for ppo and trpo, policy updates (whole epochs: rollout plus update) per second.
+    /// for ppo and trpo, policy updates (whole epochs: rollout plus update) per second; for
+    /// trust-pcl, updates with their env_steps_per_update env steps per second.
     Update {
         #[arg(long, value_enum, default_value = "otr")]
         algo: rl::algo::Algo,
@@ -83,12 +84,24 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
             }
             Ok(())
         }
+        BenchCmd::Update { run: Some(run), updates, threads, json, .. }
+            if rl::run::dir::load_config(std::path::Path::new(&run), None)?.family()
+                == rl::algo::Family::PathConsistency =>
+        {
+            let (_, core) = rl::run::Trainer::checkpointed_consistency(std::path::Path::new(&run), threads)?;
+            time_path_consistency(core, updates, json)
+        }
         BenchCmd::Update { run: Some(run), updates, threads, json, .. } => {
             let (cfg, learner, buf) = rl::run::Trainer::checkpointed_learner(std::path::Path::new(&run), threads)?;
             update(cfg, learner, buf, updates, json)
         }
         BenchCmd::Update { algo, env, epochs, config, threads, set, json, .. } if algo.is_on_policy() => {
             update_on_policy(algo, &env, epochs, config.as_deref(), threads, &set, json)
+        }
+        BenchCmd::Update { algo, env, updates, config, threads, set, json, .. }
+            if algo.family() == rl::algo::Family::PathConsistency =>
+        {
+            update_path_consistency(algo, &env, updates, config.as_deref(), threads, &set, json)
         }
         BenchCmd::Update { algo, env, updates, config, threads, set, json, .. } => {
             let (cfg, learner, buf) = fresh_learner(algo, &env, config.as_deref(), threads, &set)?;
@@ -208,6 +221,70 @@ fn update(
         let variant =
             if cfg.algo == rl::algo::Algo::Otr { format!(" (variant {})", cfg.otr.variant) } else { String::new() };
         println!("{algo}{variant} on {env_id}: {ups:.1} updates/s (one env step each)");
+    }
+    Ok(())
+}
+
+/// Updates of a path-consistency algorithm (trust-pcl) as in `rl train`: the configuration's
+/// envs and hyperparameters, `env_steps_per_update` policy steps stored in the replay buffer and
+/// one update on sampled windows, timed after the buffer holds `learning_starts` transitions and
+/// 10 warm-up updates.
+fn update_path_consistency(
+    algo: rl::algo::Algo,
+    env_id: &str,
+    updates: usize,
+    config: Option<&str>,
+    threads: Option<usize>,
+    settings: &[String],
+    as_json: bool,
+) -> Result<()> {
+    let cfg = bench_config(algo, env_id, config, threads, settings)?;
+    time_path_consistency(rl::run::ConsistencyCollector::new(&cfg)?, updates, as_json)
+}
+
+/// Time `updates` updates of `core` (each with its env steps) after filling its buffer to
+/// `learning_starts` and 10 warm-up updates.
+fn time_path_consistency(mut core: rl::run::ConsistencyCollector, updates: usize, as_json: bool) -> Result<()> {
+    use rl::run::Collect;
+    if updates == 0 {
+        bail!("--updates must be positive");
+    }
+    let cfg = core.config().clone();
+    let w = cfg.algo.section(&cfg).windows().expect("a path-consistency algorithm has window settings");
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(cfg.learner_threads()).build()?;
+    let secs = pool.install(|| -> Result<f64> {
+        let run_to = |core: &mut rl::run::ConsistencyCollector, step: usize| -> Result<()> {
+            while core.tally().step < step {
+                core.advance(&stop, &mut |_| {})?;
+            }
+            Ok(())
+        };
+        while core.buffer.len() < w.learning_starts {
+            let next = core.tally().step + 1;
+            run_to(&mut core, next)?;
+        }
+        let warm = core.tally().step + 10 * w.env_steps_per_update;
+        run_to(&mut core, warm)?;
+        let t0 = std::time::Instant::now();
+        run_to(&mut core, warm + updates * w.env_steps_per_update)?;
+        Ok(t0.elapsed().as_secs_f64())
+    })?;
+    let ups = updates as f64 / secs;
+    let sps = ups * w.env_steps_per_update as f64;
+    let (algo, env_id) = (cfg.algo, cfg.env.as_str());
+    if as_json {
+        println!(
+            "{}",
+            json!({"algo": algo, "env": env_id, "updates_per_s": ups, "env_steps_per_s": sps, "updates": updates,
+                   "seconds": secs, "threads": cfg.learner_threads(), "batch_windows": w.batch_size, "rollout": w.rollout,
+                   "env_steps_per_update": w.env_steps_per_update, "buffer_transitions": core.buffer.len()})
+        );
+    } else {
+        println!(
+            "{algo} on {env_id}: {ups:.1} updates/s of {} windows x {} steps, {sps:.0} env steps/s ({} env steps per update)",
+            w.batch_size, w.rollout, w.env_steps_per_update
+        );
     }
     Ok(())
 }

@@ -38,6 +38,40 @@ impl Batch {
     }
 }
 
+/// A minibatch of sub-trajectories (Trust-PCL's windows): `n` windows of up to `d` consecutive
+/// transitions of one env instance, `d` rows per window (rows past a window's length are zero).
+#[derive(Debug, Clone, Default)]
+pub struct WindowBatch {
+    pub n: usize,
+    pub d: usize,
+    /// `[n * d, obs_dim]`, `[n * d, act_dim]`, `[n * d]`.
+    pub obs: Vec<f32>,
+    pub act: Vec<f32>,
+    pub rew: Vec<f32>,
+    /// Transitions in each window (1..=d): fewer where its episode ended or the stream's newest
+    /// transition came first.
+    pub len: Vec<usize>,
+    /// The observation after each window's last transition, `[n, obs_dim]`.
+    pub last_obs: Vec<f32>,
+    /// 0.0 where the window's last transition terminated its episode (no bootstrap), else 1.0.
+    pub live: Vec<f32>,
+}
+
+impl WindowBatch {
+    pub fn new(n: usize, d: usize, obs_dim: usize, act_dim: usize) -> Self {
+        WindowBatch {
+            n,
+            d,
+            obs: vec![0.0; n * d * obs_dim],
+            act: vec![0.0; n * d * act_dim],
+            rew: vec![0.0; n * d],
+            len: vec![0; n],
+            last_obs: vec![0.0; n * obs_dim],
+            live: vec![0.0; n],
+        }
+    }
+}
+
 /// Why a transition was refused.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum BufferError {
@@ -162,6 +196,83 @@ impl ReplayBuffer {
         r.head = (slot + 1) % per_ring;
         r.len = (r.len + 1).min(per_ring);
         Ok(())
+    }
+
+    /// End env `env`'s stream at its newest transition without terminating it: the transition
+    /// that would have followed was kept out (an exploded simulation), so the newest one's next
+    /// observation is its own, not the next stored one.
+    pub fn cut(&mut self, env: usize) {
+        let per_ring = self.per_ring;
+        let r = &mut self.rings[env];
+        if r.len == 0 {
+            return;
+        }
+        let newest = (r.head + per_ring - 1) % per_ring;
+        if r.flags[newest] & ENDED == 0 {
+            r.flags[newest] |= ENDED;
+            r.finals.insert(newest as u32, r.pending_next.clone());
+        }
+    }
+
+    /// Fill `out` with `out.n` windows of up to `out.d` consecutive transitions, sampled with
+    /// replacement with weight exp(-decay * age) for a start `age` transitions older than its
+    /// stream's newest (decay 0: uniform). A window ends early at its episode's end or at the
+    /// newest transition and bootstraps from the observation after its last transition.
+    pub fn sample_windows(&self, rng: &mut impl Rng, decay: f64, out: &mut WindowBatch) {
+        let (od, ad, d, per_ring) = (self.obs_dim, self.act_dim, out.d, self.per_ring);
+        assert!(!self.is_empty(), "sampling from an empty buffer");
+        // A stream of `len` holds total weight sum_{a < len} exp(-decay a).
+        let weight = |len: usize| {
+            if decay > 0.0 {
+                (1.0 - (-decay * len as f64).exp()) / (1.0 - (-decay).exp())
+            } else {
+                len as f64
+            }
+        };
+        let total: f64 = self.rings.iter().map(|r| weight(r.len)).sum();
+        out.obs.fill(0.0);
+        out.act.fill(0.0);
+        out.rew.fill(0.0);
+        for w in 0..out.n {
+            let mut u = rng.random::<f64>() * total;
+            let mut e = 0;
+            while e + 1 < self.rings.len() && (u >= weight(self.rings[e].len) || self.rings[e].len == 0) {
+                u -= weight(self.rings[e].len);
+                e += 1;
+            }
+            let r = &self.rings[e];
+            // The age by inversion of the truncated geometric distribution.
+            let v: f64 = rng.random();
+            let age = if decay > 0.0 {
+                (-(1.0 - v * (1.0 - (-decay * r.len as f64).exp())).ln() / decay) as usize
+            } else {
+                (v * r.len as f64) as usize
+            }
+            .min(r.len - 1);
+            let newest = (r.head + per_ring - 1) % per_ring;
+            let mut slot = (newest + per_ring - age) % per_ring;
+            let last = &mut out.last_obs[w * od..(w + 1) * od];
+            for i in 0..d {
+                let row = w * d + i;
+                out.obs[row * od..(row + 1) * od].copy_from_slice(&r.obs[slot * od..(slot + 1) * od]);
+                out.act[row * ad..(row + 1) * ad].copy_from_slice(&r.act[slot * ad..(slot + 1) * ad]);
+                out.rew[row] = r.rew[slot];
+                out.len[w] = i + 1;
+                out.live[w] = 1.0;
+                let next = (slot + 1) % per_ring;
+                if r.flags[slot] & ENDED != 0 {
+                    last.copy_from_slice(&r.finals[&(slot as u32)]);
+                    out.live[w] = if r.flags[slot] & TERMINATED != 0 { 0.0 } else { 1.0 };
+                    break;
+                } else if slot == newest {
+                    last.copy_from_slice(&r.pending_next);
+                    break;
+                } else if i + 1 == d {
+                    last.copy_from_slice(&r.obs[next * od..(next + 1) * od]);
+                }
+                slot = next;
+            }
+        }
     }
 
     /// Fill `out` with `n` transitions sampled uniformly (with replacement).
@@ -313,6 +424,92 @@ mod tests {
             assert_eq!(batch.done[b], if term { 1.0 } else { 0.0 });
             assert!((batch.rew[b] - step as f32 * 0.1).abs() < 1e-5);
         }
+    }
+
+    /// Two envs, episodes of 7 steps (env 0's terminate, env 1's are truncated), a ring that
+    /// wraps: every sampled window is a run of consecutive added transitions of one env that
+    /// stops at its episode's end or the newest transition, bootstrapping from the right
+    /// observation with the right `live`.
+    #[test]
+    fn windows_are_consecutive_transitions_of_one_episode() {
+        let mut buf = ReplayBuffer::new(60, 2, 2, 1);
+        for step in 0..100 {
+            for e in 0..2 {
+                let ended = step % 7 == 6;
+                let (obs, next) = ([e as f64, step as f64], [e as f64, step as f64 + 1.0]);
+                buf.add(e, &obs, &[step as f64], step as f64 * 0.5, &next, ended && e == 0, ended).unwrap();
+            }
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut b = WindowBatch::new(200, 4, 2, 1);
+        buf.sample_windows(&mut rng, 0.0, &mut b);
+        let (mut short, mut full) = (0, 0);
+        for w in 0..b.n {
+            let (e, first) = (b.obs[w * 8] as usize, b.act[w * 4] as usize);
+            assert!(first >= 70, "an overwritten transition: step {first}");
+            for i in 0..b.len[w] {
+                let r = w * 4 + i;
+                assert_eq!((b.obs[r * 2] as usize, b.act[r] as usize), (e, first + i), "window {w} row {i}");
+                assert_eq!(b.obs[r * 2 + 1], (first + i) as f32);
+                assert_eq!(b.rew[r], (first + i) as f32 * 0.5);
+                // Only a window's last transition may end an episode.
+                assert!(i + 1 == b.len[w] || (first + i) % 7 != 6, "window {w} crosses an episode's end");
+            }
+            let last = first + b.len[w] - 1;
+            let ends = last % 7 == 6;
+            assert!(b.len[w] == 4 || ends || last == 99, "window {w} of {} steps from {first}", b.len[w]);
+            assert_eq!(b.last_obs[w * 2 + 1], (last + 1) as f32, "window {w} bootstraps from the wrong obs");
+            assert_eq!(b.live[w], if ends && e == 0 { 0.0 } else { 1.0 });
+            for r in b.len[w]..4 {
+                assert_eq!((b.rew[w * 4 + r], b.act[w * 4 + r]), (0.0, 0.0), "padding rows are zero");
+            }
+            if b.len[w] < 4 {
+                short += 1
+            } else {
+                full += 1
+            }
+        }
+        assert!(short > 20 && full > 20, "{short} short and {full} full windows");
+    }
+
+    /// The recency weighting: with decay k per transition, a start's age is truncated-geometric,
+    /// mean about 1/k here (the ring is much longer than 1/k); decay 0 is uniform over the ring.
+    #[test]
+    fn window_starts_weight_recent_transitions() {
+        let mut buf = ReplayBuffer::new(5000, 1, 1, 1);
+        for step in 0..5000 {
+            buf.add(0, &[step as f64], &[0.0], 0.0, &[step as f64 + 1.0], false, false).unwrap();
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+        let mut b = WindowBatch::new(20_000, 1, 1, 1);
+        let mean_age = |b: &WindowBatch| b.obs.iter().map(|&x| 4999.0 - x as f64).sum::<f64>() / b.n as f64;
+        buf.sample_windows(&mut rng, 0.01, &mut b);
+        let m = mean_age(&b);
+        assert!((m - 99.5).abs() < 3.0, "mean age {m} with decay 0.01");
+        buf.sample_windows(&mut rng, 0.0, &mut b);
+        let m = mean_age(&b);
+        assert!((m - 2499.5).abs() < 40.0, "mean age {m} uniform");
+    }
+
+    /// `cut` ends a stream at its newest transition: a window stops there and bootstraps from that
+    /// transition's own next observation, not the next stored one.
+    #[test]
+    fn cut_ends_a_stream_without_terminating_it() {
+        let mut buf = ReplayBuffer::new(10, 1, 1, 1);
+        buf.add(0, &[0.0], &[0.0], 0.0, &[1.0], false, false).unwrap();
+        buf.cut(0);
+        buf.add(0, &[50.0], &[1.0], 0.0, &[51.0], false, false).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut b = WindowBatch::new(50, 2, 1, 1);
+        buf.sample_windows(&mut rng, 0.0, &mut b);
+        for w in 0..b.n {
+            assert_eq!(b.len[w], 1);
+            assert_eq!(b.live[w], 1.0);
+            assert_eq!(b.last_obs[w], b.obs[w * 2] + 1.0);
+        }
+        let mut t = Batch::new(50, 1, 1);
+        buf.sample(&mut rng, 50, &mut t);
+        assert!(t.next_obs.iter().zip(&t.obs).all(|(n, o)| *n == o + 1.0 && t.done[0] == 0.0));
     }
 
     #[test]

@@ -18,11 +18,20 @@ pub const ON_POLICY_CSV_HEADER: &str = "step,wall_s,eval_mean,eval_std,v_loss,pi
 episodes,train_return,bytes_per_transition,adv_max,adv_c_median,log_std_at_max,log_std_at_min,mu_abs,kl,entropy,alpha,\
 step_frac,unstable";
 
+/// The columns of a path-consistency (trust-pcl) run's `metrics.csv`: `v_loss` the batch's mean
+/// squared consistency error, `lambda` the relative-entropy regulariser, `mean_v` the batch's
+/// mean V(s_t).
+pub const PATH_CONSISTENCY_CSV_HEADER: &str =
+    "step,wall_s,eval_mean,eval_std,v_loss,pi_loss,lambda,log_std,mean_v,fps,\
+episodes,train_return,bytes_per_transition,adv_max,adv_c_median,log_std_at_max,log_std_at_min,mu_abs,kl,entropy,alpha,\
+step_frac,unstable";
+
 /// The header of a family's `metrics.csv`.
 pub fn csv_header(family: Family) -> &'static str {
     match family {
         Family::OffPolicy => CSV_HEADER,
         Family::OnPolicy => ON_POLICY_CSV_HEADER,
+        Family::PathConsistency => PATH_CONSISTENCY_CSV_HEADER,
     }
 }
 

@@ -1,16 +1,18 @@
 //! The training run of `rl train`, one loop for every algorithm: collect experience and learn
-//! (the family's [`Collect`] strategy: [`offpolicy`] or [`onpolicy`]), evaluate
+//! (the family's [`Collect`] strategy: [`offpolicy`], [`onpolicy`] or [`consistency`]), evaluate
 //! deterministically on separate envs, append to `metrics.csv` ([`log`]), export the policy
 //! (`policy.safetensors`, `best.safetensors`), checkpoint ([`state`], [`dir`]) and stop cleanly
 //! on Ctrl-C.
 
+pub mod consistency;
 pub mod dir;
 pub mod log;
 pub mod offpolicy;
 pub mod onpolicy;
 pub mod state;
 
-pub use log::{RunLog, CSV_HEADER, ON_POLICY_CSV_HEADER};
+pub use consistency::ConsistencyCollector;
+pub use log::{RunLog, CSV_HEADER, ON_POLICY_CSV_HEADER, PATH_CONSISTENCY_CSV_HEADER};
 pub use offpolicy::OffPolicyCollector;
 pub use onpolicy::OnPolicyCollector;
 pub use state::RunState;
@@ -131,6 +133,52 @@ pub fn evaluate(
     Ok(mean_std(&ret))
 }
 
+/// The evaluation of a diagonal Gaussian policy (on-policy and path-consistency runs): its envs
+/// and buffers, made once.
+pub struct GaussianEval {
+    venv: VecEnv,
+    gw: crate::policy::GaussianWorkspace,
+    obs32: Vec<f32>,
+    act: Vec<f64>,
+}
+
+impl GaussianEval {
+    /// `cfg.eval_episodes` envs of `cfg.env` for `policy`.
+    pub fn new(cfg: &TrainConfig, policy: &crate::policy::DiagGaussian) -> Result<Self> {
+        let e = cfg.eval_episodes;
+        let venv = VecEnv::new(&cfg.env, &cfg.env_kwargs, e)?;
+        let (od, ad) = (venv.obs_dim(), venv.action_dim());
+        Ok(GaussianEval { gw: policy.workspace(e, 1), obs32: vec![0.0; e * od], act: vec![0.0; e * ad], venv })
+    }
+
+    /// Mean and standard deviation of the return of one deterministic episode per env (actions
+    /// clip(mu, low, high), observations through the frozen normaliser `norm` if any), instance
+    /// i seeded `seed + i`.
+    pub fn run(
+        &mut self,
+        policy: &crate::policy::DiagGaussian,
+        norm: Option<&crate::data::ObsNormalizer>,
+        seed: u64,
+    ) -> Result<(f64, f64)> {
+        let e = self.venv.num_envs();
+        self.venv.reset(Some(seed));
+        let mut ret = vec![0.0f64; e];
+        let mut done = vec![false; e];
+        while done.iter().any(|d| !d) {
+            crate::data::normalize(norm, self.venv.obs(), &mut self.obs32);
+            policy.act_deterministic(&mut self.gw, &self.obs32, &mut self.act);
+            self.venv.step(&self.act)?;
+            for i in 0..e {
+                if !done[i] {
+                    ret[i] += self.venv.rewards()[i];
+                    done[i] = self.venv.done(i);
+                }
+            }
+        }
+        Ok(mean_std(&ret))
+    }
+}
+
 /// Options of a run that are not part of its configuration.
 #[derive(Debug, Clone, Default)]
 pub struct RunOptions {
@@ -184,6 +232,7 @@ impl Trainer {
         let collector: Box<dyn Collect> = match cfg.family() {
             Family::OffPolicy => Box::new(OffPolicyCollector::new(cfg)?),
             Family::OnPolicy => Box::new(OnPolicyCollector::new(cfg)?),
+            Family::PathConsistency => Box::new(ConsistencyCollector::new(cfg)?),
         };
         Ok(Trainer {
             out: out.to_path_buf(),
@@ -242,7 +291,7 @@ impl Trainer {
         cfg.threads = threads.unwrap_or(cfg.threads);
         if cfg.family() != Family::OffPolicy {
             anyhow::bail!(
-                "{}: a {} run; only off-policy runs have a learner and replay buffer to time",
+                "{}: a {} run; only off-policy and path-consistency runs have a learner and replay buffer to time",
                 out.display(),
                 cfg.algo
             );
@@ -253,6 +302,22 @@ impl Trainer {
         dir::load_learner(&ckpt, learner.as_mut())?;
         let buffer = dir::load_buffer(&ckpt)?;
         Ok((cfg, learner, buffer))
+    }
+
+    /// The collector of a path-consistency run restored from the last checkpoint in `out`, with
+    /// the run's configuration, for `rl bench update --run`: reads the run and changes nothing in
+    /// it. `threads` replaces the run's learner threads.
+    pub fn checkpointed_consistency(out: &Path, threads: Option<usize>) -> Result<(TrainConfig, ConsistencyCollector)> {
+        let mut cfg = dir::load_config(out, None)?;
+        cfg.threads = threads.unwrap_or(cfg.threads);
+        let ckpt = dir::find_checkpoint(out)?;
+        let state_path = ckpt.join("state.json");
+        let st = RunState::read(&state_path, &mut cfg)?;
+        let mut collector = ConsistencyCollector::new(&cfg)?;
+        let (tally, collected) = st.split();
+        collector.restore(&ckpt, &collected, &state_path)?;
+        *collector.tally_mut() = tally;
+        Ok((cfg, collector))
     }
 
     /// Run until `cfg.steps` (or `stop_at_return`, or `stop`), on a rayon pool of the learner's

@@ -95,8 +95,10 @@ impl Collect for OffPolicyCollector {
         self.venv.step(&self.act)?;
         for i in 0..k {
             if self.venv.infos()[i].unstable {
-                // The env rolled back and ended the episode: keep this transition out of D.
+                // The env rolled back and ended the episode: keep this transition out of D, and end
+                // the stream where it was (its newest transition's next obs is its own).
                 self.tally.dropped += 1;
+                self.buffer.cut(i);
             } else {
                 let o = &self.prev_obs[i * od..(i + 1) * od];
                 self.buffer

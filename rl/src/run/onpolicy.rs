@@ -39,10 +39,7 @@ pub struct OnPolicyCollector {
     next32: Vec<f32>,
     act32: Vec<f32>,
     act64: Vec<f64>,
-    eval_venv: VecEnv,
-    eval_gw: GaussianWorkspace,
-    eval_obs32: Vec<f32>,
-    eval_act: Vec<f64>,
+    eval: super::GaussianEval,
 }
 
 impl OnPolicyCollector {
@@ -62,10 +59,9 @@ impl OnPolicyCollector {
         let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::INIT);
         let learner = match Learner::new(cfg, od, &space.low, &space.high, k * per_env, &mut init_rng)? {
             Learner::On(l) => l,
-            Learner::Off(_) => bail!("{} is not an on-policy algorithm", cfg.algo),
+            _ => bail!("{} is not an on-policy algorithm", cfg.algo),
         };
-        let e = cfg.eval_episodes;
-        let (gw, eval_gw) = (learner.policy().workspace(k, 1), learner.policy().workspace(e, 1));
+        let gw = learner.policy().workspace(k, 1);
         Ok(OnPolicyCollector {
             batch: EpochBatch::new(k, per_env, od, ad),
             norm: epoch.normalize_obs.then(|| ObsNormalizer::new(od)),
@@ -78,10 +74,7 @@ impl OnPolicyCollector {
             next32: vec![0.0; od],
             act32: vec![0.0; k * ad],
             act64: vec![0.0; k * ad],
-            eval_venv: VecEnv::new(&cfg.env, &cfg.env_kwargs, e)?,
-            eval_gw,
-            eval_obs32: vec![0.0; e * od],
-            eval_act: vec![0.0; e * ad],
+            eval: super::GaussianEval::new(cfg, learner.policy())?,
             venv,
             learner,
             cfg: cfg.clone(),
@@ -167,22 +160,7 @@ impl Collect for OnPolicyCollector {
     /// Mean and standard deviation of `eval_episodes` deterministic episodes (actions
     /// clip(mu, low, high), the normaliser frozen) on separate envs, instance i seeded `seed + i`.
     fn evaluate(&mut self, seed: u64) -> Result<(f64, f64)> {
-        let e = self.cfg.eval_episodes;
-        self.eval_venv.reset(Some(seed));
-        let mut ret = vec![0.0f64; e];
-        let mut done = vec![false; e];
-        while done.iter().any(|d| !d) {
-            normalize(self.norm.as_ref(), self.eval_venv.obs(), &mut self.eval_obs32);
-            self.learner.policy().act_deterministic(&mut self.eval_gw, &self.eval_obs32, &mut self.eval_act);
-            self.eval_venv.step(&self.eval_act)?;
-            for i in 0..e {
-                if !done[i] {
-                    ret[i] += self.eval_venv.rewards()[i];
-                    done[i] = self.eval_venv.done(i);
-                }
-            }
-        }
-        Ok(super::mean_std(&ret))
+        self.eval.run(self.learner.policy(), self.norm.as_ref(), seed)
     }
 
     /// The policy file of the current policy (with the normaliser's statistics when on).

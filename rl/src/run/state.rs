@@ -14,15 +14,19 @@ pub const CHECKPOINT_FORMAT: &str = "rl-checkpoint/1";
 /// Format tag of an on-policy run's state.json.
 pub const ON_POLICY_CHECKPOINT_FORMAT: &str = "rl-onpolicy-checkpoint/1";
 
+/// Format tag of a path-consistency (trust-pcl) run's state.json.
+pub const PATH_CONSISTENCY_CHECKPOINT_FORMAT: &str = "rl-pcl-checkpoint/1";
+
 /// The format tag of a family's checkpoints (the files beside state.json differ).
 pub fn format_of(family: Family) -> &'static str {
     match family {
         Family::OffPolicy => CHECKPOINT_FORMAT,
         Family::OnPolicy => ON_POLICY_CHECKPOINT_FORMAT,
+        Family::PathConsistency => PATH_CONSISTENCY_CHECKPOINT_FORMAT,
     }
 }
 
-/// One run's state.json, of either family.
+/// One run's state.json, of any family.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct RunState {
     pub format: String,

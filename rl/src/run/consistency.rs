@@ -1,0 +1,197 @@
+//! Path-consistency collection (trust-pcl): each vectorised env step samples the Gaussian policy
+//! (the env gets clip(a), the buffer keeps the unclipped a whose log-probability the consistency
+//! error needs), stores the K transitions in the replay buffer and reports finished episodes to
+//! the learner (lambda's inputs); every `env_steps_per_update` env steps one update is taken on
+//! windows sampled with the recency weighting. No uniform random warm-up: the authors' agent
+//! acts with its policy from the first step.
+
+use super::{Advance, Collect, CollectorState, Tally};
+use crate::algo::{Learner, PathConsistency, WindowSettings};
+use crate::config::TrainConfig;
+use crate::data::{ReplayBuffer, WindowBatch};
+use crate::format::{ExportedPolicy, TensorStore};
+use crate::policy::GaussianWorkspace;
+use anyhow::{bail, Context, Result};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use robots::VecEnv;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+/// The env, learner, replay buffer and generators of a path-consistency run.
+pub struct ConsistencyCollector {
+    cfg: TrainConfig,
+    settings: WindowSettings,
+    pub venv: VecEnv,
+    pub learner: Box<dyn PathConsistency>,
+    pub buffer: ReplayBuffer,
+    pub batch: WindowBatch,
+    act_rng: ChaCha8Rng,
+    upd_rng: ChaCha8Rng,
+    tally: Tally,
+    gw: GaussianWorkspace,
+    prev_obs: Vec<f64>,
+    obs32: Vec<f32>,
+    act32: Vec<f32>,
+    act64: Vec<f64>,
+    act_stored: Vec<f64>,
+    eval: super::GaussianEval,
+}
+
+impl ConsistencyCollector {
+    /// The objects of a run of `cfg` at step 0 (envs reset with `cfg.seed`).
+    pub fn new(cfg: &TrainConfig) -> Result<Self> {
+        let Some(settings) = cfg.algo.section(cfg).windows() else {
+            bail!("{} is not a path-consistency algorithm", cfg.algo)
+        };
+        let k = cfg.envs;
+        if settings.buffer_size < k {
+            bail!("{}.buffer_size ({}) must be at least envs ({k})", cfg.algo, settings.buffer_size);
+        }
+        let mut venv = VecEnv::new(&cfg.env, &cfg.env_kwargs, k)?;
+        venv.reset(Some(cfg.seed));
+        let (od, ad) = (venv.obs_dim(), venv.action_dim());
+        let space = venv.action_space().clone();
+        let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::INIT);
+        let learner = match Learner::new(cfg, od, &space.low, &space.high, 0, &mut init_rng)? {
+            Learner::Pcl(l) => l,
+            _ => bail!("{} is not a path-consistency algorithm", cfg.algo),
+        };
+        Ok(ConsistencyCollector {
+            buffer: ReplayBuffer::new(settings.buffer_size, k, od, ad),
+            batch: WindowBatch::new(settings.batch_size, settings.rollout, od, ad),
+            act_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::ACT),
+            upd_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::UPDATE),
+            tally: Tally::default(),
+            gw: learner.policy().workspace(k, 1),
+            prev_obs: venv.obs().to_vec(),
+            obs32: vec![0.0; k * od],
+            act32: vec![0.0; k * ad],
+            act64: vec![0.0; k * ad],
+            act_stored: vec![0.0; ad],
+            eval: super::GaussianEval::new(cfg, learner.policy())?,
+            learner,
+            venv,
+            settings,
+            cfg: cfg.clone(),
+        })
+    }
+
+    pub fn config(&self) -> &TrainConfig {
+        &self.cfg
+    }
+
+    /// Recency decay per stored transition of one env's stream: `replay_alpha` per update, one
+    /// update per `env_steps_per_update / K` steps of each stream.
+    fn decay_per_transition(&self) -> f64 {
+        self.settings.replay_alpha * self.cfg.envs as f64 / self.settings.env_steps_per_update as f64
+    }
+
+    /// One update on a freshly sampled batch (`rl bench update` times it).
+    pub fn update(&mut self) -> crate::algo::UpdateStats {
+        let decay = self.decay_per_transition();
+        self.buffer.sample_windows(&mut self.upd_rng, decay, &mut self.batch);
+        self.learner.update(&self.batch)
+    }
+}
+
+impl Collect for ConsistencyCollector {
+    fn tally(&self) -> &Tally {
+        &self.tally
+    }
+
+    fn tally_mut(&mut self) -> &mut Tally {
+        &mut self.tally
+    }
+
+    fn advance(&mut self, _stop: &AtomicBool, on_step: &mut dyn FnMut(usize)) -> Result<Advance> {
+        let (k, od, ad) = (self.cfg.envs, self.venv.obs_dim(), self.venv.action_dim());
+        for (o, &x) in self.obs32.iter_mut().zip(&self.prev_obs) {
+            *o = x as f32;
+        }
+        let policy = self.learner.policy();
+        policy.sample(&mut self.gw, &self.obs32, &mut self.act_rng, &mut self.act32, &mut self.act64);
+        self.venv.step(&self.act64)?;
+        for i in 0..k {
+            if self.venv.infos()[i].unstable {
+                // The env rolled back and ended the episode: keep this transition out, and end the
+                // stream where it was.
+                self.tally.dropped += 1;
+                self.buffer.cut(i);
+            } else {
+                for (s, &a) in self.act_stored.iter_mut().zip(&self.act32[i * ad..(i + 1) * ad]) {
+                    *s = a as f64;
+                }
+                self.buffer
+                    .add(
+                        i,
+                        &self.prev_obs[i * od..(i + 1) * od],
+                        &self.act_stored,
+                        self.venv.rewards()[i],
+                        self.venv.final_obs_row(i),
+                        self.venv.terminated()[i],
+                        self.venv.done(i),
+                    )
+                    .with_context(|| {
+                        format!("step {}: env {i} produced a transition the buffer refuses", self.tally.step)
+                    })?;
+            }
+            if self.venv.done(i) {
+                let (ret, len) = (self.venv.final_returns()[i], self.venv.final_lengths()[i]);
+                self.tally.episode_ended(ret);
+                self.learner.episode_ended(ret, len);
+            }
+        }
+        self.prev_obs.copy_from_slice(self.venv.obs());
+        let before = self.tally.step;
+        self.tally.step += k;
+        // The updates of the multiples of env_steps_per_update this step passed.
+        let every = self.settings.env_steps_per_update;
+        let due = self.tally.step / every - before / every;
+        let mut stats = None;
+        if self.buffer.len() >= self.settings.learning_starts.max(1) {
+            for _ in 0..due {
+                stats = Some(self.update());
+            }
+        }
+        on_step(self.tally.step);
+        Ok(Advance::Stepped(stats))
+    }
+
+    fn evaluate(&mut self, seed: u64) -> Result<(f64, f64)> {
+        self.eval.run(self.learner.policy(), None, seed)
+    }
+
+    fn export(&self) -> ExportedPolicy {
+        self.learner.policy().export(&self.cfg.env, self.cfg.algo.name(), None)
+    }
+
+    fn bytes_per_transition(&self) -> f64 {
+        self.buffer.bytes_per_transition()
+    }
+
+    fn save(&self, dir: &Path) -> Result<CollectorState> {
+        let mut store = TensorStore::default();
+        self.learner.save("", &mut store);
+        crate::util::write_atomic(&dir.join("learner.safetensors"), &store.to_bytes()?)?;
+        crate::util::write_atomic(&dir.join("buffer.bin"), &self.buffer.to_bytes())?;
+        Ok(CollectorState {
+            act_rng: robots::RngState::of(&self.act_rng),
+            upd_rng: Some(robots::RngState::of(&self.upd_rng)),
+            normalizer: None,
+            venv: self.venv.snapshot(),
+        })
+    }
+
+    fn restore(&mut self, dir: &Path, st: &CollectorState, state_path: &Path) -> Result<()> {
+        super::dir::load_learner(dir, self.learner.as_mut())?;
+        self.buffer = super::dir::load_buffer(dir)?;
+        self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
+        self.prev_obs.copy_from_slice(self.venv.obs());
+        let rng = |r: &robots::RngState| r.to_rng().map_err(|e| anyhow::anyhow!("{}: {e}", state_path.display()));
+        self.act_rng = rng(&st.act_rng)?;
+        let upd = st.upd_rng.as_ref().ok_or_else(|| anyhow::anyhow!("{}: no upd_rng", state_path.display()))?;
+        self.upd_rng = rng(upd)?;
+        Ok(())
+    }
+}
