@@ -183,3 +183,35 @@ fn every_subcommand_refuses_bad_input_by_name() {
     let r = rl(&["replay", "--trace", &missing]);
     assert!(!String::from_utf8_lossy(&r.stderr).contains(":0:"));
 }
+
+/// `rl eval --kwargs`: a policy for Ant-v4 with contact forces in its observation (111 values)
+/// is evaluated on that env, and without the kwargs the mismatch is an error naming both sizes.
+#[test]
+fn eval_takes_env_kwargs() {
+    let (od, ad, h) = (111, 8, 4);
+    let policy = rl::format::ExportedPolicy {
+        layers: vec![(vec![0.01; h * od], vec![0.0; h]), (vec![0.0; ad * h], vec![0.0; ad])],
+        obs_mean: None,
+        obs_std: None,
+        activation: "relu".into(),
+        squash: "tanh".into(),
+        low: vec![-1.0; ad],
+        high: vec![1.0; ad],
+        info: Default::default(),
+    };
+    let file = tmp("ant-contacts.safetensors");
+    policy.save(&file).unwrap();
+    let f = file.to_str().unwrap();
+    let kwargs = r#"{"use_contact_forces": true}"#;
+    let args = ["eval", "--policy", f, "--env", "Ant-v4", "--episodes", "1", "--json"];
+    let out = rl(&[&args[..], &["--kwargs", kwargs]].concat());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["kwargs"]["use_contact_forces"], true, "{v}");
+    assert!(v["mean_return"].as_f64().unwrap().is_finite(), "{v}");
+    let out = rl(&args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("111 observations") && err.contains("27"), "{err}");
+    let out = rl(&[&args[..], &["--kwargs", r#"{"use_contact_force": true}"#]].concat());
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("use_contact_force"));
+}

@@ -3,7 +3,7 @@
 //! configuration (otr on Hopper-v4). Subcommands with more than a screen of their own live in
 //! `bench`, `describe`, `render`, `replay_trace` and `sweep`.
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use std::io::Write;
 
@@ -178,6 +178,10 @@ struct EvalArgs {
     policy: Option<std::path::PathBuf>,
     #[arg(long)]
     env: Option<String>,
+    /// The env's keyword parameters as a JSON object (e.g. '{"use_contact_forces": true}'); with
+    /// --run, laid over the run's own `[env_kwargs]` key by key.
+    #[arg(long)]
+    kwargs: Option<String>,
     #[arg(long, default_value_t = 10)]
     episodes: usize,
     #[arg(long, default_value_t = 0)]
@@ -319,16 +323,25 @@ fn eval(a: EvalArgs) -> Result<()> {
     if a.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let (policy_path, env) = match (&a.run, &a.policy) {
+    let given = match &a.kwargs {
+        Some(k) => rl::util::parse_kwargs(k).context("--kwargs")?,
+        None => Default::default(),
+    };
+    let (policy_path, env, mut kwargs) = match (&a.run, &a.policy) {
         (Some(dir), None) => {
             let cfg = rl::config::TrainConfig::from_file(&dir.join("config.toml").display().to_string())?;
-            (dir.join("policy.safetensors"), a.env.clone().unwrap_or(cfg.env))
+            // Another env than the run's takes only the kwargs given here.
+            let own = if a.env.as_ref().is_none_or(|e| *e == cfg.env) { cfg.env_kwargs } else { Default::default() };
+            (dir.join("policy.safetensors"), a.env.clone().unwrap_or(cfg.env), own)
         }
-        (None, Some(p)) => (p.clone(), a.env.clone().ok_or_else(|| anyhow::anyhow!("--policy needs --env"))?),
+        (None, Some(p)) => {
+            (p.clone(), a.env.clone().ok_or_else(|| anyhow::anyhow!("--policy needs --env"))?, Default::default())
+        }
         _ => bail!("give exactly one of --run DIR or --policy FILE"),
     };
+    kwargs.extend(given);
     let policy = rl::format::ExportedPolicy::load(&policy_path)?;
-    let mut e = robots::make_default(&env)?;
+    let mut e = robots::make(&env, &kwargs)?;
     if e.obs_dim() != policy.obs_dim() || e.action_dim() != policy.act_dim() {
         bail!(
             "{}: policy maps {} observations to {} actions, {env} has {} and {}",
@@ -358,7 +371,7 @@ fn eval(a: EvalArgs) -> Result<()> {
     if a.json {
         println!(
             "{}",
-            serde_json::json!({"env": env, "episodes": a.episodes, "mean_return": mean, "std_return": std, "returns": returns})
+            serde_json::json!({"env": env, "kwargs": kwargs, "episodes": a.episodes, "mean_return": mean, "std_return": std, "returns": returns})
         );
     } else {
         println!("{env}: {} episodes, mean return {mean:.2} ± {std:.2}", a.episodes);
