@@ -46,6 +46,16 @@ fn local_sweep_runs_skips_and_resumes() {
         assert!(runs.join(r).join("policy.safetensors").is_file(), "{r}");
     }
     let before = std::fs::read_to_string(runs.join("td3-s2/metrics.csv")).unwrap();
+    // --dry-run lists the runs and where they stand, and starts none; Slurm's flags are refused.
+    let o = rl(&["sweep", plan(&d, 3000).to_str().unwrap(), "--dry-run"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(out.matches("train --resume").count(), 4, "{out}");
+    assert!(out.contains("# resumes from 2000"), "{out}");
+    assert_eq!(std::fs::read_to_string(runs.join("td3-s2/metrics.csv")).unwrap(), before);
+    let o = rl(&["sweep", p.to_str().unwrap(), "--submit"]);
+    assert!(!o.status.success() && text(&o).contains("--submit is an option of --backend slurm"), "{}", text(&o));
+    let p = plan(&d, 2000);
     let o = rl(&["sweep", p.to_str().unwrap(), "--jobs", "2"]);
     assert!(o.status.success() && text(&o).contains("0 done, 4 already finished"), "{}", text(&o));
     // More steps: each run continues from its checkpoint.

@@ -19,7 +19,8 @@ pub struct SweepArgs {
     /// Slurm: submit the job array with sbatch (the default writes ROOT/sweep.sbatch only).
     #[arg(long, conflicts_with = "dry_run")]
     submit: bool,
-    /// Slurm: print the sbatch script and write nothing.
+    /// Print what would run and start nothing: Slurm, the sbatch script (nothing written);
+    /// local, each run's `rl train` command and where it stands.
     #[arg(long)]
     dry_run: bool,
     /// Run the plan's run of this index here (what each Slurm array task does).
@@ -58,6 +59,21 @@ pub fn run(a: SweepArgs) -> Result<()> {
         "local" => {}
         "slurm" => return sweep_slurm(&a, &plan, path, &rl),
         other => bail!("--backend {other}: one of local, slurm"),
+    }
+    let slurm_only = [("--submit", a.submit), ("--partition", a.partition.is_some()), ("--time", a.time.is_some())];
+    if let Some((flag, _)) = slurm_only.iter().find(|(_, given)| *given) {
+        bail!("{flag} is an option of --backend slurm; the local backend runs the plan here");
+    }
+    if a.dry_run {
+        for r in plan.runs() {
+            let status = match r.status() {
+                rl::sweep::RunStatus::New => "new".to_string(),
+                rl::sweep::RunStatus::Checkpointed(s) => format!("resumes from {s}"),
+                rl::sweep::RunStatus::Done(s) => format!("done at {s}, skipped"),
+            };
+            println!("{} {}   # {status}", rl.display(), r.train_args(a.threads_per_run).join(" "));
+        }
+        return Ok(());
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = a.jobs.unwrap_or((cores / a.threads_per_run).max(1));
