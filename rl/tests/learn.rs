@@ -62,8 +62,7 @@ fn sac_learns_inverted_pendulum_seed_2() {
 }
 
 // trust-pcl with the authors' MuJoCo defaults but 64x64 networks: solved at 142k / 142k steps
-// (seeds 1 / 2; 2026-12-18, AMD EPYC Zen 1: 110 / 116 s with three training runs sharing the two
-// cores). With its 256x256 defaults it solves at 94k / 96k, at about 10x the compute per step
+// (seeds 1 / 2; 2026-12-18, AMD EPYC Zen 1: 35 / 33 s, the two side by side on the idle 2 cores). With its 256x256 defaults it solves at 94k / 96k, at about 10x the compute per step
 // (too slow for CI: README, "Trust-PCL").
 #[test]
 fn trust_pcl_learns_inverted_pendulum_seed_1() {
