@@ -11,7 +11,8 @@
 //!
 //! Each robot is also built as one rapier3d multibody ([`rapier_bridge`]), which is the
 //! reduced-coordinate articulated model used for its kinematics cross-check and for tools that
-//! want rapier's scene (colliders, rigid bodies).
+//! want rapier's scene (colliders, rigid bodies); [`rapier_engine`] steps that multibody on
+//! rapier's own pipeline (the second engine, so far for robots without a free root).
 
 pub mod collision;
 pub mod compile;
@@ -25,6 +26,7 @@ pub mod integrate;
 pub mod kinematics;
 pub mod model;
 pub mod rapier_bridge;
+pub mod rapier_engine;
 pub mod setconst;
 pub mod sidecar;
 pub mod solver;

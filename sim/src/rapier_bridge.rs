@@ -9,7 +9,7 @@
 //! and MuJoCo's soft constraints, which rapier's solver does not offer; this module provides the
 //! rapier scene of the same robot and its forward kinematics, and the tests check that both agree.
 //! Contact filtering (MuJoCo's contype/conaffinity and parent-child exclusion, [`Model::pairs`])
-//! is not mirrored in the rapier scene.
+//! is not mirrored in this scene; [`crate::rapier_engine`] adds it where it steps the scene.
 //!
 //! Coordinate conventions (rapier vs MuJoCo):
 //! * A rapier revolute/prismatic joint moves about/along the local X axis of its joint frames. Both
@@ -110,6 +110,9 @@ impl RapierRobot {
                     .additional_mass_properties(link_mass_properties(l.mass, &l.com, &l.inertia))
                     .linear_damping(0.0)
                     .angular_damping(0.0)
+                    // A sleeping link would be a fixed body to contacts, and writing multibody
+                    // velocities wakes nothing.
+                    .can_sleep(false)
                     .build()
             };
             link_body.push(bodies.insert(rb));
