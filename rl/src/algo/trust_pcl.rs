@@ -157,12 +157,12 @@ const MIN_EPISODES: usize = 9;
 /// KL(pi* || pi~) estimated on episodes with returns `returns`: pi* reweights the empirical
 /// episode distribution (standing in for samples of the prior) by exp(R / lambda), so
 /// KL = sum_k w_k log(N w_k) with w = softmax(R / lambda).
-pub fn reweighting_kl(returns: &[f64], lambda: f64) -> f64 {
-    let n = returns.len() as f64;
-    let max = returns.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
-    let z: f64 = returns.iter().map(|r| ((r - max) / lambda).exp()).sum();
+pub fn reweighting_kl(returns: impl Iterator<Item = f64> + Clone, lambda: f64) -> f64 {
+    let n = returns.clone().count() as f64;
+    let max = returns.clone().fold(f64::NEG_INFINITY, f64::max);
+    let z: f64 = returns.clone().map(|r| ((r - max) / lambda).exp()).sum();
     let log_mean_z = z.ln() - n.ln();
-    returns.iter().map(|r| ((r - max) / lambda - log_mean_z).exp() / n * ((r - max) / lambda - log_mean_z)).sum()
+    returns.map(|r| ((r - max) / lambda - log_mean_z).exp() / n * ((r - max) / lambda - log_mean_z)).sum()
 }
 
 /// The lambda whose reweighting of `episodes` (return, length) has KL = epsilon * mean length:
@@ -173,13 +173,13 @@ pub fn lambda_for_epsilon(episodes: &[(f64, usize)], epsilon: f64, lambda_max: f
     if episodes.len() < MIN_EPISODES {
         return lambda_max / 2.0;
     }
-    let returns: Vec<f64> = episodes.iter().map(|e| e.0).collect();
+    let returns = episodes.iter().map(|e| e.0);
     let mean_len = episodes.iter().map(|e| e.1 as f64).sum::<f64>() / episodes.len() as f64;
     let target = epsilon * mean_len;
     let (mut lo, mut hi) = (0.0, lambda_max);
     for _ in 0..BISECTION_STEPS {
         let mid = 0.5 * (lo + hi);
-        if reweighting_kl(&returns, mid) > target {
+        if reweighting_kl(returns.clone(), mid) > target {
             lo = mid;
         } else {
             hi = mid;
@@ -392,8 +392,7 @@ impl TrustPcl {
     /// step of both networks (clipped together to `clip_norm`), then the lagged networks.
     pub fn update(&mut self, b: &WindowBatch) -> UpdateStats {
         let cfg = &self.cfg;
-        let episodes: Vec<(f64, usize)> = self.episodes.iter().copied().collect();
-        let fresh = lambda_for_epsilon(&episodes, cfg.max_divergence, cfg.lambda_max);
+        let fresh = lambda_for_epsilon(self.episodes.make_contiguous(), cfg.max_divergence, cfg.lambda_max);
         self.lambda = cfg.lambda_keep * self.lambda + (1.0 - cfg.lambda_keep) * fresh;
         self.forward(b);
         let (pi_loss, _) = self.backward(b);
@@ -538,17 +537,18 @@ mod tests {
         let returns: Vec<f64> = episodes.iter().map(|e| e.0).collect();
         let mut last = f64::INFINITY;
         for lambda in [3.0, 10.0, 30.0, 100.0, 300.0, 1000.0] {
-            let kl = reweighting_kl(&returns, lambda);
+            let kl = reweighting_kl(returns.iter().copied(), lambda);
             assert!(kl < last && kl >= 0.0, "KL({lambda}) = {kl} after {last}");
             last = kl;
         }
-        assert!((reweighting_kl(&returns, 1e-4) - 20f64.ln()).abs() < 1e-9);
+        assert!((reweighting_kl(returns.iter().copied(), 1e-4) - 20f64.ln()).abs() < 1e-9);
         let mean_len = episodes.iter().map(|e| e.1 as f64).sum::<f64>() / 20.0;
         for eps in [5e-4, 1e-3, 2e-3] {
             let lambda = lambda_for_epsilon(&episodes, eps, 1000.0);
-            let kl = reweighting_kl(&returns, lambda);
+            let kl = reweighting_kl(returns.iter().copied(), lambda);
             // 14 halvings of [0, 1000] leave lambda within 0.06 of the root.
-            let (lo, hi) = (reweighting_kl(&returns, lambda + 0.07), reweighting_kl(&returns, lambda - 0.07));
+            let kl_at = |l: f64| reweighting_kl(returns.iter().copied(), l);
+            let (lo, hi) = (kl_at(lambda + 0.07), kl_at(lambda - 0.07));
             assert!(lo <= eps * mean_len && eps * mean_len <= hi, "eps {eps}: lambda {lambda}, KL {kl}");
         }
         // A larger trust region allows a smaller lambda.
@@ -558,7 +558,7 @@ mod tests {
         let w1 = 1.0 / (1.0 + ((r0 - r1) / lam).exp());
         let w0 = 1.0 - w1;
         let closed = w0 * (2.0 * w0).ln() + w1 * (2.0 * w1).ln();
-        assert!((reweighting_kl(&[r0, r1], lam) - closed).abs() < 1e-12);
+        assert!((reweighting_kl([r0, r1].into_iter(), lam) - closed).abs() < 1e-12);
         assert_eq!(lambda_for_epsilon(&episodes[..8], 1e-3, 1000.0), 500.0);
     }
 

@@ -9,7 +9,7 @@ use super::{Advance, Collect, CollectorState, Tally};
 use crate::algo::{Learner, PathConsistency, WindowSettings};
 use crate::config::TrainConfig;
 use crate::data::{ReplayBuffer, WindowBatch};
-use crate::format::{ExportedPolicy, TensorStore};
+use crate::format::ExportedPolicy;
 use crate::policy::GaussianWorkspace;
 use anyhow::{bail, Context, Result};
 use rand::SeedableRng;
@@ -68,7 +68,7 @@ impl ConsistencyCollector {
             obs32: vec![0.0; k * od],
             act32: vec![0.0; k * ad],
             act64: vec![0.0; k * ad],
-            act_stored: vec![0.0; ad],
+            act_stored: vec![0.0; k * ad],
             eval: super::GaussianEval::new(cfg, learner.policy())?,
             learner,
             venv,
@@ -105,43 +105,26 @@ impl Collect for ConsistencyCollector {
     }
 
     fn advance(&mut self, _stop: &AtomicBool, on_step: &mut dyn FnMut(usize)) -> Result<Advance> {
-        let (k, od, ad) = (self.cfg.envs, self.venv.obs_dim(), self.venv.action_dim());
+        let k = self.cfg.envs;
         for (o, &x) in self.obs32.iter_mut().zip(&self.prev_obs) {
             *o = x as f32;
         }
         let policy = self.learner.policy();
         policy.sample(&mut self.gw, &self.obs32, &mut self.act_rng, &mut self.act32, &mut self.act64);
         self.venv.step(&self.act64)?;
-        for i in 0..k {
-            if self.venv.infos()[i].unstable {
-                // The env rolled back and ended the episode: keep this transition out, and end the
-                // stream where it was.
-                self.tally.dropped += 1;
-                self.buffer.cut(i);
-            } else {
-                for (s, &a) in self.act_stored.iter_mut().zip(&self.act32[i * ad..(i + 1) * ad]) {
-                    *s = a as f64;
-                }
-                self.buffer
-                    .add(
-                        i,
-                        &self.prev_obs[i * od..(i + 1) * od],
-                        &self.act_stored,
-                        self.venv.rewards()[i],
-                        self.venv.final_obs_row(i),
-                        self.venv.terminated()[i],
-                        self.venv.done(i),
-                    )
-                    .with_context(|| {
-                        format!("step {}: env {i} produced a transition the buffer refuses", self.tally.step)
-                    })?;
-            }
-            if self.venv.done(i) {
-                let (ret, len) = (self.venv.final_returns()[i], self.venv.final_lengths()[i]);
-                self.tally.episode_ended(ret);
-                self.learner.episode_ended(ret, len);
-            }
+        // The buffer keeps the unclipped sample, whose log-probability the consistency error needs.
+        for (s, &a) in self.act_stored.iter_mut().zip(&self.act32) {
+            *s = a as f64;
         }
+        let learner = &mut self.learner;
+        super::offpolicy::store_step(
+            &mut self.buffer,
+            &self.venv,
+            &self.prev_obs,
+            &self.act_stored,
+            &mut self.tally,
+            |r, l| learner.episode_ended(r, l),
+        )?;
         self.prev_obs.copy_from_slice(self.venv.obs());
         let before = self.tally.step;
         self.tally.step += k;
@@ -171,9 +154,7 @@ impl Collect for ConsistencyCollector {
     }
 
     fn save(&self, dir: &Path) -> Result<CollectorState> {
-        let mut store = TensorStore::default();
-        self.learner.save("", &mut store);
-        crate::util::write_atomic(&dir.join("learner.safetensors"), &store.to_bytes()?)?;
+        super::dir::save_learner(dir, self.learner.as_ref())?;
         crate::util::write_atomic(&dir.join("buffer.bin"), &self.buffer.to_bytes())?;
         Ok(CollectorState {
             act_rng: robots::RngState::of(&self.act_rng),
@@ -188,10 +169,7 @@ impl Collect for ConsistencyCollector {
         self.buffer = super::dir::load_buffer(dir)?;
         self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
         self.prev_obs.copy_from_slice(self.venv.obs());
-        let rng = |r: &robots::RngState| r.to_rng().map_err(|e| anyhow::anyhow!("{}: {e}", state_path.display()));
-        self.act_rng = rng(&st.act_rng)?;
-        let upd = st.upd_rng.as_ref().ok_or_else(|| anyhow::anyhow!("{}: no upd_rng", state_path.display()))?;
-        self.upd_rng = rng(upd)?;
+        (self.act_rng, self.upd_rng) = st.replay_rngs(state_path)?;
         Ok(())
     }
 }

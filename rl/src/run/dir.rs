@@ -122,6 +122,13 @@ pub fn advance_past(next: &mut usize, step: usize, every: usize) {
     }
 }
 
+/// Networks, targets and optimiser states of `learner` into `dir/learner.safetensors`.
+pub fn save_learner(dir: &Path, learner: &dyn Checkpointed) -> Result<()> {
+    let mut store = TensorStore::default();
+    learner.save("", &mut store);
+    crate::util::write_atomic(&dir.join("learner.safetensors"), &store.to_bytes()?)
+}
+
 /// Networks, targets and optimiser states from `dir/learner.safetensors` into `learner`.
 pub fn load_learner(dir: &Path, learner: &mut dyn Checkpointed) -> Result<()> {
     let lpath = dir.join("learner.safetensors");

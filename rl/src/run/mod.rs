@@ -68,6 +68,15 @@ pub struct CollectorState {
     pub venv: robots::VecEnvState,
 }
 
+impl CollectorState {
+    /// The action and update generators of a replay run (off-policy, path-consistency).
+    pub fn replay_rngs(&self, state_path: &Path) -> Result<(rand_chacha::ChaCha8Rng, rand_chacha::ChaCha8Rng)> {
+        let rng = |r: &robots::RngState| r.to_rng().map_err(|e| anyhow::anyhow!("{}: {e}", state_path.display()));
+        let upd = self.upd_rng.as_ref().ok_or_else(|| anyhow::anyhow!("{}: no upd_rng", state_path.display()))?;
+        Ok((rng(&self.act_rng)?, rng(upd)?))
+    }
+}
+
 /// How a family gathers experience and learns from it; the run loop around it is the same.
 pub trait Collect: Send {
     fn tally(&self) -> &Tally;

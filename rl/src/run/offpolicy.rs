@@ -6,7 +6,7 @@ use super::{Advance, Collect, CollectorState, Tally};
 use crate::algo::{Learner, OffPolicy};
 use crate::config::TrainConfig;
 use crate::data::{Batch, ReplayBuffer};
-use crate::format::{ExportedPolicy, TensorStore};
+use crate::format::ExportedPolicy;
 use crate::policy::PolicyWorkspace;
 use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
@@ -58,6 +58,45 @@ impl OffPolicyCollector {
     }
 }
 
+/// Store the K transitions of the vectorised step just taken from `prev_obs` with actions `act`
+/// (as the buffer should keep them) and count its finished episodes, each also given to
+/// `on_episode(return, length)`. A transition of an exploded simulation (`info.unstable`: the env
+/// rolled back and ended the episode) is kept out of the buffer and its stream ended where it was.
+pub(crate) fn store_step(
+    buffer: &mut ReplayBuffer,
+    venv: &VecEnv,
+    prev_obs: &[f64],
+    act: &[f64],
+    tally: &mut Tally,
+    mut on_episode: impl FnMut(f64, usize),
+) -> Result<()> {
+    let (od, ad) = (venv.obs_dim(), venv.action_dim());
+    for i in 0..venv.num_envs() {
+        if venv.infos()[i].unstable {
+            tally.dropped += 1;
+            buffer.cut(i);
+        } else {
+            buffer
+                .add(
+                    i,
+                    &prev_obs[i * od..(i + 1) * od],
+                    &act[i * ad..(i + 1) * ad],
+                    venv.rewards()[i],
+                    venv.final_obs_row(i),
+                    venv.terminated()[i],
+                    venv.done(i),
+                )
+                .with_context(|| format!("step {}: env {i} produced a transition the buffer refuses", tally.step))?;
+        }
+        if venv.done(i) {
+            let (ret, len) = (venv.final_returns()[i], venv.final_lengths()[i]);
+            tally.episode_ended(ret);
+            on_episode(ret, len);
+        }
+    }
+    Ok(())
+}
+
 /// The learner a run of `cfg` starts from: the networks initialised from the run's seed.
 pub(crate) fn learner_for_run(cfg: &TrainConfig, venv: &VecEnv) -> Result<Box<dyn OffPolicy>> {
     let space = venv.action_space();
@@ -76,7 +115,7 @@ impl Collect for OffPolicyCollector {
 
     fn advance(&mut self, _stop: &AtomicBool, on_step: &mut dyn FnMut(usize)) -> Result<Advance> {
         let cfg = &self.cfg;
-        let (k, od, ad) = (cfg.envs, self.venv.obs_dim(), self.venv.action_dim());
+        let (k, ad) = (cfg.envs, self.venv.action_dim());
         if self.tally.step < cfg.start_steps {
             let space = self.venv.action_space();
             for i in 0..k * ad {
@@ -93,32 +132,7 @@ impl Collect for OffPolicyCollector {
             }
         }
         self.venv.step(&self.act)?;
-        for i in 0..k {
-            if self.venv.infos()[i].unstable {
-                // The env rolled back and ended the episode: keep this transition out of D, and end
-                // the stream where it was (its newest transition's next obs is its own).
-                self.tally.dropped += 1;
-                self.buffer.cut(i);
-            } else {
-                let o = &self.prev_obs[i * od..(i + 1) * od];
-                self.buffer
-                    .add(
-                        i,
-                        o,
-                        &self.act[i * ad..(i + 1) * ad],
-                        self.venv.rewards()[i],
-                        self.venv.final_obs_row(i),
-                        self.venv.terminated()[i],
-                        self.venv.done(i),
-                    )
-                    .with_context(|| {
-                        format!("step {}: env {i} produced a transition the buffer refuses", self.tally.step)
-                    })?;
-            }
-            if self.venv.done(i) {
-                self.tally.episode_ended(self.venv.final_returns()[i]);
-            }
-        }
+        store_step(&mut self.buffer, &self.venv, &self.prev_obs, &self.act, &mut self.tally, |_, _| {})?;
         self.prev_obs.copy_from_slice(self.venv.obs());
         self.tally.step += k;
         // Learn: updates_per_step gradient steps per env step, taken after every
@@ -150,9 +164,7 @@ impl Collect for OffPolicyCollector {
     }
 
     fn save(&self, dir: &Path) -> Result<CollectorState> {
-        let mut store = TensorStore::default();
-        self.learner.save("", &mut store);
-        crate::util::write_atomic(&dir.join("learner.safetensors"), &store.to_bytes()?)?;
+        super::dir::save_learner(dir, self.learner.as_ref())?;
         crate::util::write_atomic(&dir.join("buffer.bin"), &self.buffer.to_bytes())?;
         Ok(CollectorState {
             act_rng: robots::RngState::of(&self.act_rng),
@@ -167,10 +179,7 @@ impl Collect for OffPolicyCollector {
         self.buffer = super::dir::load_buffer(dir)?;
         self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
         self.prev_obs.copy_from_slice(self.venv.obs());
-        let rng = |r: &robots::RngState| r.to_rng().map_err(|e| anyhow::anyhow!("{}: {e}", state_path.display()));
-        self.act_rng = rng(&st.act_rng)?;
-        let upd = st.upd_rng.as_ref().ok_or_else(|| anyhow::anyhow!("{}: no upd_rng", state_path.display()))?;
-        self.upd_rng = rng(upd)?;
+        (self.act_rng, self.upd_rng) = st.replay_rngs(state_path)?;
         Ok(())
     }
 }

@@ -13,7 +13,7 @@ use crate::algo::EpochSettings;
 use crate::algo::{Learner, OnPolicy, UpdateStats};
 use crate::config::TrainConfig;
 use crate::data::{normalize, EpochBatch, ObsNormalizer};
-use crate::format::{ExportedPolicy, TensorStore};
+use crate::format::ExportedPolicy;
 use crate::policy::GaussianWorkspace;
 use anyhow::{bail, Context, Result};
 use rand::SeedableRng;
@@ -173,9 +173,7 @@ impl Collect for OnPolicyCollector {
     }
 
     fn save(&self, dir: &Path) -> Result<CollectorState> {
-        let mut store = TensorStore::default();
-        self.learner.save("", &mut store);
-        crate::util::write_atomic(&dir.join("learner.safetensors"), &store.to_bytes()?)?;
+        super::dir::save_learner(dir, self.learner.as_ref())?;
         Ok(CollectorState {
             act_rng: robots::RngState::of(&self.act_rng),
             upd_rng: None,
