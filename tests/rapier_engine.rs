@@ -1,74 +1,61 @@
-//! The rapier engine (`sim::rapier_engine`, issue 15's first part) against real MuJoCo: from
-//! each line's state of a committed mujoco 4.0.1 trace, `frame_skip` rapier steps with the line's
-//! action, compared with MuJoCo's next state. The figures are printed (`-- --nocapture`); the
-//! bounds are 2x what was measured on 2026-12-18 (AMD EPYC Zen 1), so that a change that moves the
+//! The rapier engine (issue 15) against real MuJoCo, through the env as a user picks it:
+//! `robots::make(id, {"physics": "rapier"})` replays each line of a committed mujoco 4.0.1 trace
+//! from the line's state with its action (`rl replay --trace T --kwargs '{"physics":"rapier"}'
+//! --report` is the same computation). The figures are printed (`-- --nocapture`); the bounds
+//! are 2x what was measured on 2026-12-18 (AMD EPYC Zen 1), so that a change that moves the
 //! engine further from MuJoCo fails; on contact lines they are far from issue 15's targets (this
-//! engine has no calibration yet).
+//! engine has no contact calibration yet).
 
-use robots::trace::Trace;
-use sim::rapier_engine::RapierEngine;
+use robots::trace::{fidelity, replay_onestep, Fidelity, Trace};
+use serde_json::json;
 
-/// Per-line max |next_qpos error|, and whether the line had no active constraint before or after.
-fn onestep(id: &str, substeps: usize) -> Vec<(f64, bool)> {
+fn kwargs(v: serde_json::Value) -> serde_json::Map<String, serde_json::Value> {
+    v.as_object().unwrap().clone()
+}
+
+/// One-step fidelity of `id` on rapier, with the trace header's kwargs plus `extra`.
+fn report(id: &str, extra: serde_json::Value) -> Fidelity {
     let path = format!("{}/tests/data/{id}.trace.jsonl.gz", env!("CARGO_MANIFEST_DIR"));
-    let (trace, env): (Trace, _) = Trace::read(&path).unwrap();
-    let model = env.model();
-    let frame_skip = (env.dt() / model.opt.timestep).round() as usize;
-    let mut engine = RapierEngine::new(model, substeps).unwrap();
-    let (mut q, mut v) = (vec![0.0; model.nq], vec![0.0; model.nv]);
-    trace
-        .lines
-        .iter()
-        .map(|l| {
-            engine.set_state(model, &l.qpos, &l.qvel);
-            for _ in 0..frame_skip {
-                engine.step(model, &l.action);
-            }
-            engine.state(model, &mut q, &mut v);
-            let err = q.iter().zip(&l.next_qpos).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            (err, l.nefc.unwrap_or(1) == 0 && l.next_nefc.unwrap_or(1) == 0)
-        })
-        .collect()
+    let (trace, _) = Trace::read(&path).unwrap();
+    let mut k = trace.header.kwargs.clone();
+    k.insert("physics".into(), "rapier".into());
+    k.extend(kwargs(extra));
+    let mut env = robots::make(id, &k).unwrap();
+    let ours = replay_onestep(&trace, env.as_mut()).unwrap();
+    let f = fidelity(&trace, &ours).unwrap();
+    eprintln!(
+        "{id} on rapier: next_qpos max-error median {:.2e}, p95 {:.2e}; constraint-free median {:.2e} ({} lines); qvel RMS/std {:.3}; terminated agreement {:.4}",
+        f.qpos_err_median, f.qpos_err_p95, f.free_qpos_err_median, f.free_lines, f.qvel_norm_rms, f.terminated_agreement
+    );
+    f
 }
 
-fn quantile(mut v: Vec<f64>, p: f64) -> f64 {
-    assert!(!v.is_empty());
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * p).round() as usize]
-}
-
-/// (median, p95) over all lines and the median over constraint-free lines.
-fn figures(id: &str, substeps: usize) -> (f64, f64, Option<f64>) {
-    let e = onestep(id, substeps);
-    let all: Vec<f64> = e.iter().map(|x| x.0).collect();
-    let free: Vec<f64> = e.iter().filter(|x| x.1).map(|x| x.0).collect();
-    let f = (!free.is_empty()).then(|| quantile(free.clone(), 0.5));
-    let (m, p) = (quantile(all.clone(), 0.5), quantile(all, 0.95));
-    eprintln!("{id}, {substeps} substeps: next_qpos max-error median {m:.2e}, p95 {p:.2e}; constraint-free median {f:?} ({} lines)", free.len());
-    (m, p, f)
-}
-
-/// Per id: (median, p95) of next_qpos max-error over all lines and the median over
-/// constraint-free lines, measured with the default substeps (2026-12-18). Issue 15's targets:
-/// median <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-4; contacts and limits are uncalibrated.
-const MEASURED: [(&str, f64, f64, f64); 4] = [
-    ("InvertedPendulum-v4", 7.56e-4, 6.02e-2, 1.78e-4),
-    ("Hopper-v4", 4.60e-4, 2.63e-2, 5.07e-5),
-    ("Walker2d-v4", 7.82e-2, 1.55, 2.68e-4),
-    ("HalfCheetah-v4", 9.31e-3, 5.71e-2, 3.38e-3),
+/// Per id, with the default substeps (2026-12-18): next_qpos max-error median and p95 over all
+/// lines, the median over constraint-free lines, and next_qvel RMS/std. Issue 15's targets:
+/// median <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-4, RMS/std <= 0.1.
+const MEASURED: [(&str, f64, f64, f64, f64); 5] = [
+    ("InvertedPendulum-v4", 7.46e-4, 6.03e-2, 1.74e-4, 0.263),
+    ("Hopper-v4", 4.56e-4, 2.54e-2, 5.07e-5, 0.690),
+    ("Walker2d-v4", 7.73e-2, 1.55, 2.67e-4, 4.83),
+    ("HalfCheetah-v4", 9.30e-3, 5.72e-2, 3.29e-3, 0.141),
+    // Fluid forces from MuJoCo's model, held over the timestep's 16 rapier substeps.
+    ("Swimmer-v4", 4.21e-4, 2.30e-3, 4.08e-4, 0.0708),
 ];
 
 /// Each id within 2x its measured figures (the errors are deterministic; 2x leaves room for a
 /// platform's last bits, not for a change that moves the engine away from MuJoCo).
 #[test]
-fn planar_robots_step_near_mujoco() {
-    for (id, median, p95, free) in MEASURED {
-        let path = format!("{}/tests/data/{id}.trace.jsonl.gz", env!("CARGO_MANIFEST_DIR"));
-        let (_, env) = Trace::read(&path).unwrap();
-        let substeps = sim::rapier_engine::default_substeps(env.model());
-        let (m, p, f) = figures(id, substeps);
-        let f = f.expect("the trace has constraint-free lines");
-        assert!(m <= 2.0 * median && p <= 2.0 * p95 && f <= 2.0 * free, "{id}: {m:.3e} / {p:.3e} / {f:.3e}");
+fn hinge_and_slide_robots_step_near_mujoco() {
+    for (id, median, p95, free, qvel) in MEASURED {
+        let f = report(id, json!({}));
+        assert!(f.free_lines > 0, "{id}: the trace has constraint-free lines");
+        assert!(
+            f.qpos_err_median <= 2.0 * median
+                && f.qpos_err_p95 <= 2.0 * p95
+                && f.free_qpos_err_median <= 2.0 * free
+                && f.qvel_norm_rms <= 2.0 * qvel,
+            "{id}: {f:?}"
+        );
     }
 }
 
@@ -76,15 +63,49 @@ fn planar_robots_step_near_mujoco() {
 /// in the median over all lines; its p95 (contact lines) does not yet.
 #[test]
 fn hopper_meets_the_constraint_free_and_median_targets() {
-    let (median, _, free) = figures("Hopper-v4", 16);
-    assert!(median <= 1e-3 && free.unwrap() <= 1e-4, "median {median:.3e}, constraint-free {free:?}");
+    let f = report("Hopper-v4", json!({}));
+    assert!(f.qpos_err_median <= 1e-3 && f.free_qpos_err_median <= 1e-4, "{f:?}");
 }
 
-/// A model with a free root is refused with its joint's name, not stepped wrongly.
+/// `rapier_substeps` reaches the engine: one substep instead of RK4's default 16 moves Hopper's
+/// constraint-free lines away from MuJoCo's RK4 (measured 8e-4 at 1 substep, 5e-5 at 16).
 #[test]
-fn free_roots_are_refused_by_name() {
-    let path = format!("{}/tests/data/Ant-v4.trace.jsonl.gz", env!("CARGO_MANIFEST_DIR"));
-    let (_, env) = Trace::read(&path).unwrap();
-    let err = RapierEngine::new(env.model(), 4).err().expect("refused").to_string();
-    assert!(err.contains("free joint"), "{err}");
+fn substeps_are_a_parameter() {
+    let one = report("Hopper-v4", json!({"rapier_substeps": 1}));
+    assert!(one.free_qpos_err_median > 4e-4, "{one:?}");
+}
+
+/// A model with a free root is refused with its joint's name, not stepped wrongly; a physics
+/// that does not exist, and substeps without rapier, are errors naming the keyword.
+#[test]
+fn bad_physics_choices_are_errors() {
+    let err = |id: &str, k: serde_json::Value| robots::make(id, &kwargs(k)).err().expect("refused").to_string();
+    let e = err("Ant-v4", json!({"physics": "rapier"}));
+    assert!(e.contains("free joint") && e.contains("root"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "bullet"}));
+    assert!(e.contains("'physics'") && e.contains("bullet"), "{e}");
+    let e = err("Hopper-v4", json!({"rapier_substeps": 4}));
+    assert!(e.contains("'rapier_substeps'") && e.contains("rapier"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_substeps": 0}));
+    assert!(e.contains("'rapier_substeps'"), "{e}");
+}
+
+/// An env on rapier is a full env: reset is seeded, a clone steps as the original does (its
+/// rapier world is copied, not shared), and the default physics is MuJoCo's.
+#[test]
+fn rapier_envs_reset_clone_and_step() {
+    let mut a = robots::make("Hopper-v4", &kwargs(json!({"physics": "rapier"}))).unwrap();
+    let mut m = robots::make_default("Hopper-v4").unwrap();
+    assert_eq!(a.reset(Some(3)).0, m.reset(Some(3)).0, "same reset state on both engines");
+    let mut b = a.clone_box();
+    let act = [0.3, -0.2, 0.5];
+    let (sa, sb, sm) = (a.step(&act).unwrap(), b.step(&act).unwrap(), m.step(&act).unwrap());
+    assert_eq!(sa.obs, sb.obs);
+    assert_ne!(sa.obs, sm.obs, "the two engines differ in the last bits at least");
+    let diff = sa.obs.iter().zip(&sm.obs).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    assert!(diff < 0.05, "one step from a standing start stays near MuJoCo's: {diff}");
+    for _ in 0..50 {
+        a.step(&act).unwrap();
+    }
+    assert_ne!(a.state(), b.state(), "the clone is independent");
 }

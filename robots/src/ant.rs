@@ -106,6 +106,7 @@ impl Ant {
             }
         }
         k.ignore("render_mode");
+        let engine = k.engine_options()?;
         k.finish()?;
         let model = load_model(&id, "ant", xml.as_deref())?;
         if let Some(name) = main_body_name {
@@ -126,7 +127,7 @@ impl Ant {
         }
         let derived = Derived::new(&model);
         let nb = model.bodies.len();
-        let base = MujocoEnv::new(model, p.frame_skip);
+        let base = MujocoEnv::new(model, p.frame_skip, engine)?;
         Ok(Ant { id, version, p, base, derived, cfrc_ext: vec![[0.0; 6]; nb] })
     }
 

@@ -67,9 +67,10 @@ impl HalfCheetah {
                 .bool("exclude_current_positions_from_observation", d.exclude_current_positions_from_observation)?,
         };
         k.ignore("render_mode");
+        let engine = k.engine_options()?;
         k.finish()?;
         let model = load_model(&id, "half_cheetah", xml.as_deref())?;
-        Ok(HalfCheetah { id, version, p, base: MujocoEnv::new(model, frame_skip) })
+        Ok(HalfCheetah { id, version, p, base: MujocoEnv::new(model, frame_skip, engine)? })
     }
 
     pub fn params(&self) -> &HalfCheetahParams {

@@ -80,9 +80,10 @@ impl Hopper {
                 .bool("exclude_current_positions_from_observation", d.exclude_current_positions_from_observation)?,
         };
         k.ignore("render_mode");
+        let engine = k.engine_options()?;
         k.finish()?;
         let model = load_model(&id, "hopper", xml.as_deref())?;
-        Ok(Hopper { id, version, p, base: MujocoEnv::new(model, frame_skip) })
+        Ok(Hopper { id, version, p, base: MujocoEnv::new(model, frame_skip, engine)? })
     }
 
     pub fn params(&self) -> &HopperParams {

@@ -110,12 +110,13 @@ impl Humanoid {
             p.include_cfrc_ext_in_observation = k.bool("include_cfrc_ext_in_observation", true)?;
         }
         k.ignore("render_mode");
+        let engine = k.engine_options()?;
         k.finish()?;
         let model = load_model(&id, "humanoid", xml.as_deref())?;
         let total_mass = model.bodies.iter().map(|b| b.mass).sum();
         let derived = std::cell::RefCell::new(Derived::new(&model));
         let nb = model.bodies.len();
-        let base = MujocoEnv::new(model, p.frame_skip);
+        let base = MujocoEnv::new(model, p.frame_skip, engine)?;
         let h = Humanoid { id, version, p, base, derived, cfrc_ext: vec![[0.0; 6]; nb], total_mass };
         Ok(h)
     }

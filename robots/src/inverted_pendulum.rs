@@ -63,10 +63,11 @@ impl InvertedPendulum {
             Version::V4 => d,
         };
         k.ignore("render_mode");
+        let engine = k.engine_options()?;
         k.finish()?;
         let model = load_model(&id, "inverted_pendulum", xml.as_deref())?;
         let frame_skip = p.frame_skip;
-        Ok(InvertedPendulum { id, version, p, base: MujocoEnv::new(model, frame_skip) })
+        Ok(InvertedPendulum { id, version, p, base: MujocoEnv::new(model, frame_skip, engine)? })
     }
 
     pub fn params(&self) -> &InvertedPendulumParams {

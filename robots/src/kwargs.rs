@@ -93,6 +93,24 @@ impl<'a> Kwargs<'a> {
             crate::Version::V4 => Ok((None, default_frame_skip)),
         }
     }
+    /// The engine that steps the env, which every env takes: `physics` ("mujoco", the default, or
+    /// "rapier") and, with rapier, `rapier_substeps` (solver substeps per timestep; default by
+    /// the model's integrator, `sim::rapier_engine::default_substeps`).
+    pub fn engine_options(&mut self) -> Result<sim::EngineOptions, EnvError> {
+        let physics = match self.string("physics")? {
+            None => sim::Physics::Mujoco,
+            Some(s) => s.parse().map_err(|msg: String| self.err("physics", msg))?,
+        };
+        let rapier_substeps = match self.map.get("rapier_substeps") {
+            None => None,
+            Some(_) if physics != sim::Physics::Rapier => {
+                return Err(self.err("rapier_substeps", "only with \"physics\": \"rapier\""));
+            }
+            Some(_) => Some(self.usize("rapier_substeps", 1)?),
+        };
+        self.used.insert("rapier_substeps".into());
+        Ok(sim::EngineOptions { physics, rapier_substeps })
+    }
     /// Accept a key whose value has no effect here (e.g. rendering options).
     pub fn ignore(&mut self, key: &str) {
         self.used.insert(key.into());

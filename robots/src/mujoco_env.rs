@@ -5,7 +5,7 @@
 use crate::env::{check_action, EnvError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sim::{Data, Model};
+use sim::{Data, Engine, EngineOptions, Model};
 use std::sync::Arc;
 
 /// A state coordinate beyond these magnitudes means the integration blew up (no robot here
@@ -27,6 +27,8 @@ pub enum VelocityNoise {
 pub struct MujocoEnv {
     pub model: Arc<Model>,
     pub data: Data,
+    /// What steps `data` (the `physics` keyword parameter).
+    pub engine: Engine,
     pub frame_skip: usize,
     /// Gymnasium's `init_qpos` / `init_qvel`: the model's reference state.
     pub init_qpos: Vec<f64>,
@@ -39,10 +41,15 @@ pub struct MujocoEnv {
 }
 
 impl MujocoEnv {
-    pub fn new(model: Arc<Model>, frame_skip: usize) -> Self {
+    /// An env of `model` stepped by the engine `engine` says (an error if that engine cannot
+    /// step the model).
+    pub fn new(model: Arc<Model>, frame_skip: usize, engine: EngineOptions) -> Result<Self, EnvError> {
         let mut data = Data::new(&model);
-        sim::forward(&model, &mut data);
-        MujocoEnv {
+        let mut engine = Engine::new(&model, engine)?;
+        let (q0, v0) = (model.qpos0.clone(), vec![0.0; model.nv]);
+        engine.set_state(&model, &mut data, &q0, &v0)?;
+        Ok(MujocoEnv {
+            engine,
             init_qpos: model.qpos0.clone(),
             init_qvel: vec![0.0; model.nv],
             saved_qpos: model.qpos0.clone(),
@@ -53,7 +60,7 @@ impl MujocoEnv {
             max_episode_steps: 1000,
             rng: ChaCha8Rng::from_os_rng(),
             elapsed: 0,
-        }
+        })
     }
 
     pub fn dt(&self) -> f64 {
@@ -104,7 +111,7 @@ impl MujocoEnv {
     }
 
     pub fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<(), EnvError> {
-        sim::set_state(&self.model, &mut self.data, qpos, qvel)?;
+        self.engine.set_state(&self.model, &mut self.data, qpos, qvel)?;
         Ok(())
     }
 
@@ -116,14 +123,14 @@ impl MujocoEnv {
         self.saved_qvel.copy_from_slice(&self.data.qvel);
         self.data.ctrl.copy_from_slice(action);
         for _ in 0..self.frame_skip {
-            sim::step(&self.model, &mut self.data);
+            self.engine.step(&self.model, &mut self.data);
         }
         self.elapsed += 1;
         let stable = self.data.qpos.iter().all(|x| x.is_finite() && x.abs() < MAX_ABS_QPOS)
             && self.data.qvel.iter().all(|x| x.is_finite() && x.abs() < MAX_ABS_QVEL);
         if !stable {
             let (q, v) = (self.saved_qpos.clone(), self.saved_qvel.clone());
-            sim::set_state(&self.model, &mut self.data, &q, &v)?;
+            self.engine.set_state(&self.model, &mut self.data, &q, &v)?;
         }
         Ok(stable)
     }

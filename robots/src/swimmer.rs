@@ -67,9 +67,10 @@ impl Swimmer {
                 .bool("exclude_current_positions_from_observation", d.exclude_current_positions_from_observation)?,
         };
         k.ignore("render_mode");
+        let engine = k.engine_options()?;
         k.finish()?;
         let model = load_model(&id, "swimmer", xml.as_deref())?;
-        Ok(Swimmer { id, version, p, base: MujocoEnv::new(model, frame_skip) })
+        Ok(Swimmer { id, version, p, base: MujocoEnv::new(model, frame_skip, engine)? })
     }
 
     pub fn params(&self) -> &SwimmerParams {

@@ -82,6 +82,7 @@ impl Walker2d {
                 .bool("exclude_current_positions_from_observation", d.exclude_current_positions_from_observation)?,
         };
         k.ignore("render_mode");
+        let engine = k.engine_options()?;
         k.finish()?;
         // v4's model has the unequal foot frictions; v5's default file has both at 1.9. Gymnasium
         // ships both files, so v5's xml_file may also name v4's `walker2d.xml`.
@@ -90,7 +91,7 @@ impl Walker2d {
             (Version::V5, _) => ("walker2d_v5", xml),
         };
         let model = load_model(&id, robot, xml.as_deref())?;
-        Ok(Walker2d { id, version, p, base: MujocoEnv::new(model, frame_skip) })
+        Ok(Walker2d { id, version, p, base: MujocoEnv::new(model, frame_skip, engine)? })
     }
 
     pub fn params(&self) -> &Walker2dParams {

@@ -9,8 +9,15 @@ const PI: f64 = std::f64::consts::PI;
 
 /// Add fluid forces to `d.qfrc_passive` (needs positions and velocities).
 pub fn add_fluid_forces(m: &Model, d: &mut Data) {
+    let mut qfrc = std::mem::take(&mut d.qfrc_passive);
+    add_fluid_forces_to(m, d, &mut qfrc);
+    d.qfrc_passive = qfrc;
+}
+
+/// Add the fluid's generalized forces at `d`'s poses and velocities to `qfrc` (nv long): what
+/// another engine applies for MuJoCo's fluid.
+pub fn add_fluid_forces_to(m: &Model, d: &Data, qfrc: &mut [f64]) {
     let (rho, mu) = (m.opt.density, m.opt.viscosity);
-    let nv = m.nv;
     for b in 1..m.bodies.len() {
         let body = &m.bodies[b];
         if body.mass < 1e-15 {
@@ -48,9 +55,8 @@ pub fn add_fluid_forces(m: &Model, d: &mut Data) {
         let mut k = link.last_dof;
         while k != crate::model::NONE {
             let c = &d.cdof[k];
-            d.qfrc_passive[k] += c.point_velocity(&com).dot(&fw) + c.w.dot(&tw_);
+            qfrc[k] += c.point_velocity(&com).dot(&fw) + c.w.dot(&tw_);
             k = m.dof_parent[k];
         }
-        let _ = nv;
     }
 }

@@ -20,6 +20,7 @@ pub mod constraint;
 pub mod data;
 pub mod derived;
 pub mod dynamics;
+pub mod engine;
 pub mod fluid;
 pub mod forward;
 pub mod integrate;
@@ -33,6 +34,7 @@ pub mod solver;
 pub mod spatial;
 
 pub use data::Data;
+pub use engine::{Engine, EngineOptions, Physics};
 pub use forward::forward;
 pub use integrate::step;
 pub use model::Model;

@@ -37,6 +37,7 @@ pub const FRAME_LINK_MASS: f64 = 1e-9;
 pub const FRAME_LINK_INERTIA: f64 = 1e-12;
 
 /// A robot built as a rapier scene with a single multibody.
+#[derive(Clone)]
 pub struct RapierRobot {
     pub bodies: RigidBodySet,
     pub colliders: ColliderSet,

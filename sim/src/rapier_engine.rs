@@ -12,11 +12,13 @@
 //! - colliders filter as contype/conaffinity (rapier's `Or` interaction groups are that rule) and
 //!   only MuJoCo's candidate geom pairs may touch (a contact-pair hook); friction pairs combine
 //!   by the maximum as MuJoCo's do;
+//! - further generalized forces (`qfrc_applied`: MuJoCo's own, and Swimmer's fluid forces that
+//!   [`crate::engine::Engine`] computes with MuJoCo's model) likewise;
 //! - gravity and the timestep are the model's; `substeps` splits the timestep.
 //!
 //! Not yet: free roots (Ant, Humanoid), joint-limit softness from solref, contact softness from
-//! solref/solimp, fluid forces, and the derived quantities from rapier's contact forces: the
-//! constructor refuses a model with a free joint.
+//! solref/solimp, and the derived quantities from rapier's contact forces: the constructor
+//! refuses a model with a free joint.
 
 use crate::model::{JointKind, Model};
 use crate::rapier_bridge::RapierRobot;
@@ -51,6 +53,9 @@ pub struct RapierEngine {
     gravity: Vector,
     /// Generalized force on each MuJoCo dof of the current step (actuators and springs).
     force: Vec<f64>,
+    /// Further generalized forces on the dofs for the next step (MuJoCo's `qfrc_applied`, and
+    /// what the caller computes with MuJoCo's models, e.g. the fluid's); kept until changed.
+    pub qfrc_applied: Vec<f64>,
     pairs: PairFilter,
 }
 
@@ -59,8 +64,30 @@ pub struct RapierEngine {
 /// Without it rapier collides links MuJoCo never does: bodies joined through frame-only links
 /// are not parent and child to rapier, and on Hopper-v4 such contacts moved a passive step by
 /// 4e-2 rad/s where MuJoCo had no constraint at all.
+#[derive(Clone)]
 struct PairFilter {
     allowed: std::collections::HashSet<(ColliderHandle, ColliderHandle)>,
+}
+
+/// A copy of the world and its state; rapier's pipeline holds only per-step workspace, so the
+/// copy gets a fresh one.
+impl Clone for RapierEngine {
+    fn clone(&self) -> Self {
+        RapierEngine {
+            robot: self.robot.clone(),
+            params: self.params,
+            pipeline: PhysicsPipeline::new(),
+            islands: self.islands.clone(),
+            broad_phase: self.broad_phase.clone(),
+            narrow_phase: self.narrow_phase.clone(),
+            ccd: self.ccd.clone(),
+            soft_bodies: self.soft_bodies.clone(),
+            gravity: self.gravity,
+            force: self.force.clone(),
+            qfrc_applied: self.qfrc_applied.clone(),
+            pairs: self.pairs.clone(),
+        }
+    }
 }
 
 impl PhysicsHooks for PairFilter {
@@ -120,6 +147,7 @@ impl RapierEngine {
             gravity: Vector::new(g.x, g.y, g.z),
             pairs,
             force: vec![0.0; model.nv],
+            qfrc_applied: vec![0.0; model.nv],
         })
     }
 
@@ -169,9 +197,9 @@ impl RapierEngine {
         );
     }
 
-    /// Actuator forces gear * clamp(ctrl) and joint springs on each dof.
+    /// Actuator forces gear * clamp(ctrl), joint springs and `qfrc_applied` on each dof.
     fn generalized_forces(&mut self, model: &Model, ctrl: &[f64]) {
-        self.force.fill(0.0);
+        self.force.copy_from_slice(&self.qfrc_applied);
         for (a, &u) in model.actuators.iter().zip(ctrl) {
             let u = if a.ctrllimited { u.clamp(a.ctrlrange[0], a.ctrlrange[1]) } else { u };
             self.force[a.dof] += a.gear * u;

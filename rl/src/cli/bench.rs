@@ -4,7 +4,7 @@
 //! resets; `rss_bytes_per_env` is the growth of the resident set while building and resetting the
 //! K instances, divided by K (null where /proc is not available).
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use clap::Subcommand;
 use rand::Rng;
 use serde_json::json;
@@ -25,6 +25,9 @@ pub enum BenchCmd {
         /// Worker threads (default 1).
         #[arg(long, default_value_t = 1)]
         threads: usize,
+        /// Env keyword parameters (a JSON object), e.g. '{"physics": "rapier"}'.
+        #[arg(long, default_value = "{}")]
+        kwargs: String,
         #[arg(long)]
         json: bool,
     },
@@ -73,7 +76,9 @@ pub enum BenchCmd {
 
 pub fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
-        BenchCmd::Sim { env, steps, envs, threads, json } => sim(&env, steps, envs, threads, json),
+        BenchCmd::Sim { env, steps, envs, threads, kwargs, json } => {
+            sim(&env, &rl::util::parse_kwargs(&kwargs).context("--kwargs")?, steps, envs, threads, json)
+        }
         BenchCmd::Nn { threads, json } => {
             let t = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             let v = rl::nn::bench_gflops(t);
@@ -331,13 +336,20 @@ fn update_on_policy(
     Ok(())
 }
 
-fn sim(id: &str, steps: usize, k: usize, threads: usize, as_json: bool) -> Result<()> {
+fn sim(
+    id: &str,
+    kwargs: &serde_json::Map<String, serde_json::Value>,
+    steps: usize,
+    k: usize,
+    threads: usize,
+    as_json: bool,
+) -> Result<()> {
     if k == 0 || threads == 0 || steps == 0 {
         bail!("--steps, --envs and --threads must be positive");
     }
     let pool = Arc::new(rayon::ThreadPoolBuilder::new().num_threads(threads).build()?);
     let rss0 = rss_bytes();
-    let mut venv = robots::VecEnv::builder(id).num_envs(k).pool(pool.clone()).build()?;
+    let mut venv = robots::VecEnv::builder(id).kwargs(kwargs.clone()).num_envs(k).pool(pool.clone()).build()?;
     venv.reset(Some(0));
     let rss_per_env = rss0.zip(rss_bytes()).map(|(a, b)| b.saturating_sub(a) as f64 / k as f64);
     let space = venv.action_space().clone();
@@ -365,7 +377,7 @@ fn sim(id: &str, steps: usize, k: usize, threads: usize, as_json: bool) -> Resul
     if as_json {
         println!(
             "{}",
-            json!({"env": id, "env_steps_per_s": sps, "steps": total, "envs": k, "threads": threads, "seconds": secs, "resets": resets, "rss_bytes_per_env": rss_per_env, "unstable": unstable})
+            json!({"env": id, "kwargs": kwargs, "env_steps_per_s": sps, "steps": total, "envs": k, "threads": threads, "seconds": secs, "resets": resets, "rss_bytes_per_env": rss_per_env, "unstable": unstable})
         );
     } else {
         let rss = rss_per_env.map_or(String::new(), |b| format!(", {:.0} KiB RSS per env", b / 1024.0));

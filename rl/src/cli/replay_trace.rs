@@ -1,6 +1,6 @@
 //! `rl replay --trace FILE [--mode onestep|rollout] [--out FILE] [--report]`.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use robots::trace::{fidelity, replay_onestep, replay_rollout, Trace};
 use serde_json::json;
@@ -25,10 +25,19 @@ pub struct ReplayArgs {
     /// Print fidelity statistics against the trace (JSON) on stderr.
     #[arg(long)]
     report: bool,
+    /// Env keyword parameters (a JSON object) laid over the trace header's, key by key: e.g.
+    /// '{"physics": "rapier"}' replays MuJoCo's trace on the rapier engine.
+    #[arg(long)]
+    kwargs: Option<String>,
 }
 
 pub fn run(a: ReplayArgs) -> Result<()> {
     let (trace, mut env) = Trace::read(&a.trace)?;
+    if let Some(k) = &a.kwargs {
+        let mut kwargs = trace.header.kwargs.clone();
+        kwargs.extend(rl::util::parse_kwargs(k).context("--kwargs")?);
+        env = robots::make(&trace.header.env, &kwargs).with_context(|| format!("{} with --kwargs", a.trace))?;
+    }
     let ours = match a.mode {
         Mode::Onestep => replay_onestep(&trace, env.as_mut())?,
         Mode::Rollout => replay_rollout(&trace, env.as_mut())?,

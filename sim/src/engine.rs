@@ -1,0 +1,123 @@
+//! The physics that advances a [`Data`]: MuJoCo's pipeline ([`crate::step`], the default) or
+//! rapier3d's ([`RapierEngine`]). Both read and write the same state (MuJoCo's qpos, qvel and
+//! ctrl in `Data`) over the same compiled [`Model`], so a task never knows which one steps it.
+
+use crate::data::Data;
+use crate::model::Model;
+use crate::rapier_engine::{default_substeps, RapierEngine};
+use crate::{dynamics, fluid, kinematics, SimError};
+
+/// Which engine steps a simulation (the env keyword parameter `physics`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Physics {
+    /// MuJoCo's own pipeline, reproduced step for step.
+    #[default]
+    Mujoco,
+    /// rapier3d's `PhysicsPipeline` (multibody solver, parry3d contacts).
+    Rapier,
+}
+
+impl Physics {
+    /// The names the keyword parameter takes.
+    pub const NAMES: [&'static str; 2] = ["mujoco", "rapier"];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Physics::Mujoco => "mujoco",
+            Physics::Rapier => "rapier",
+        }
+    }
+}
+
+impl std::str::FromStr for Physics {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "mujoco" => Ok(Physics::Mujoco),
+            "rapier" => Ok(Physics::Rapier),
+            _ => Err(format!("unknown physics '{s}' (expected one of {})", Physics::NAMES.join(", "))),
+        }
+    }
+}
+
+/// The engine a simulation is built with: which physics, and rapier's substeps per timestep
+/// (`None`: the measured default for the model's integrator, [`default_substeps`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct EngineOptions {
+    pub physics: Physics,
+    pub rapier_substeps: Option<usize>,
+}
+
+/// The engine of one simulation. Cloning gives an independent copy of its state.
+#[derive(Clone)]
+pub enum Engine {
+    Mujoco,
+    /// Boxed: a rapier world is large beside the unit variant.
+    Rapier(Box<RapierEngine>),
+}
+
+impl Engine {
+    /// An engine for `model` as `options` say.
+    pub fn new(model: &Model, options: EngineOptions) -> Result<Engine, SimError> {
+        Ok(match options.physics {
+            Physics::Mujoco => Engine::Mujoco,
+            Physics::Rapier => {
+                let n = options.rapier_substeps.unwrap_or_else(|| default_substeps(model));
+                Engine::Rapier(Box::new(RapierEngine::new(model, n)?))
+            }
+        })
+    }
+
+    pub fn physics(&self) -> Physics {
+        match self {
+            Engine::Mujoco => Physics::Mujoco,
+            Engine::Rapier(_) => Physics::Rapier,
+        }
+    }
+
+    /// Set the state and everything derived from it (MuJoCo's `set_state` + `mj_forward`).
+    pub fn set_state(&mut self, m: &Model, d: &mut Data, qpos: &[f64], qvel: &[f64]) -> Result<(), SimError> {
+        crate::set_state(m, d, qpos, qvel)?;
+        if let Engine::Rapier(r) = self {
+            r.set_state(m, qpos, qvel);
+        }
+        Ok(())
+    }
+
+    /// One physics timestep from `d`'s state with `d.ctrl` and `d.qfrc_applied` (MuJoCo's
+    /// `mj_step`). As after mj_step, the poses and velocities derived in `d` are those of the
+    /// state the step started from; rapier's step fills the ones the tasks read (body poses,
+    /// velocities, actuator forces), not MuJoCo's constraint quantities. MuJoCo's fluid forces
+    /// (Swimmer) act on rapier's bodies as generalized forces computed at the step's start.
+    pub fn step(&mut self, m: &Model, d: &mut Data) {
+        match self {
+            Engine::Mujoco => crate::step(m, d),
+            Engine::Rapier(r) => {
+                kinematics::positions(m, d);
+                kinematics::velocities(m, d);
+                dynamics::actuation(m, d);
+                r.qfrc_applied.copy_from_slice(&d.qfrc_applied);
+                if m.opt.density > 0.0 || m.opt.viscosity > 0.0 {
+                    fluid::add_fluid_forces_to(m, d, &mut r.qfrc_applied);
+                }
+                r.step(m, &d.ctrl);
+                r.state(m, &mut d.qpos, &mut d.qvel);
+                d.time += m.opt.timestep;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn physics_names_round_trip_and_unknown_names_are_errors() {
+        for n in Physics::NAMES {
+            assert_eq!(n.parse::<Physics>().unwrap().name(), n);
+        }
+        let e = "bullet".parse::<Physics>().unwrap_err();
+        assert!(e.contains("bullet") && e.contains("mujoco, rapier"), "{e}");
+    }
+}
