@@ -3,8 +3,7 @@
 //! from the line's state with its action (`rl replay --trace T --kwargs '{"physics":"rapier"}'
 //! --report` is the same computation). The figures are printed (`-- --nocapture`); the bounds
 //! are 2x what was measured on 2026-12-18 (AMD EPYC Zen 1), so that a change that moves the
-//! engine further from MuJoCo fails; on contact lines they are far from issue 15's targets (this
-//! engine has no contact calibration yet).
+//! engine further from MuJoCo fails.
 
 use robots::trace::{fidelity, replay_onestep, Fidelity, Trace};
 use serde_json::json;
@@ -30,16 +29,17 @@ fn report(id: &str, extra: serde_json::Value) -> Fidelity {
     f
 }
 
-/// Per id, with the default substeps (2026-12-18): next_qpos max-error median and p95 over all
-/// lines, the median over constraint-free lines, and next_qvel RMS/std. Issue 15's targets:
-/// median <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-4, RMS/std <= 0.1.
+/// Per id, with the default substeps and the soft limits and contacts mapped from solref/solimp
+/// (2026-12-18): next_qpos max-error median and p95 over all lines, the median over
+/// constraint-free lines, and next_qvel RMS/std. Issue 15's targets: median <= 1e-3, p95 <= 1e-2,
+/// constraint-free <= 1e-4, RMS/std <= 0.1.
 const MEASURED: [(&str, f64, f64, f64, f64); 5] = [
-    ("InvertedPendulum-v4", 7.46e-4, 6.03e-2, 1.74e-4, 0.263),
-    ("Hopper-v4", 4.56e-4, 2.54e-2, 5.07e-5, 0.690),
-    ("Walker2d-v4", 7.73e-2, 1.55, 2.67e-4, 4.83),
-    ("HalfCheetah-v4", 9.30e-3, 5.72e-2, 3.29e-3, 0.141),
+    ("InvertedPendulum-v4", 7.36e-4, 1.64e-2, 1.74e-4, 0.140),
+    ("Hopper-v4", 2.38e-4, 5.29e-3, 5.07e-5, 0.147),
+    ("Walker2d-v4", 5.04e-3, 6.59e-2, 2.67e-4, 0.181),
+    ("HalfCheetah-v4", 9.16e-3, 5.23e-2, 3.42e-3, 0.134),
     // Fluid forces from MuJoCo's model, held over the timestep's 16 rapier substeps.
-    ("Swimmer-v4", 4.21e-4, 2.30e-3, 4.08e-4, 0.0708),
+    ("Swimmer-v4", 4.13e-4, 1.96e-3, 4.08e-4, 0.0245),
 ];
 
 /// Each id within 2x its measured figures (the errors are deterministic; 2x leaves room for a
@@ -59,12 +59,20 @@ fn hinge_and_slide_robots_step_near_mujoco() {
     }
 }
 
-/// Hopper-v4 meets issue 15's one-step targets where no contact acts (constraint-free lines) and
-/// in the median over all lines; its p95 (contact lines) does not yet.
+/// Hopper-v4 (v4 and v5) meets issue 15's one-step position targets: median, p95 and
+/// constraint-free lines, and terminated agreement; its next_qvel RMS/std (0.15) does not yet.
 #[test]
-fn hopper_meets_the_constraint_free_and_median_targets() {
-    let f = report("Hopper-v4", json!({}));
-    assert!(f.qpos_err_median <= 1e-3 && f.free_qpos_err_median <= 1e-4, "{f:?}");
+fn hopper_meets_the_position_targets() {
+    for id in ["Hopper-v4", "Hopper-v5"] {
+        let f = report(id, json!({}));
+        assert!(
+            f.qpos_err_median <= 1e-3
+                && f.qpos_err_p95 <= 1e-2
+                && f.free_qpos_err_median <= 1e-4
+                && f.terminated_agreement >= 0.99,
+            "{id}: {f:?}"
+        );
+    }
 }
 
 /// `rapier_substeps` reaches the engine: one substep instead of RK4's default 16 moves Hopper's

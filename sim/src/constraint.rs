@@ -45,7 +45,7 @@ pub fn impedance(solimp: &[f64; 5], pos: f64, margin: f64) -> f64 {
 }
 
 /// Stiffness K and damping B of the reference acceleration from solref (and solimp's dmax).
-fn ref_coefficients(m: &Model, solref: &[f64; 2], solimp: &[f64; 5]) -> (f64, f64) {
+pub fn ref_coefficients(m: &Model, solref: &[f64; 2], solimp: &[f64; 5]) -> (f64, f64) {
     let dmax = clamp_imp(solimp[1]);
     if solref[0] > 0.0 {
         let tc = solref[0].max(2.0 * m.opt.timestep);

@@ -38,6 +38,9 @@ pub use engine::{Engine, EngineOptions, Physics};
 pub use forward::forward;
 pub use integrate::step;
 pub use model::Model;
+/// The rapier3d crate the bridge and the rapier engine are built on (its types appear in their
+/// public fields).
+pub use rapier3d_f64 as rapier;
 
 /// Errors of model loading and state handling.
 #[derive(Debug, thiserror::Error)]

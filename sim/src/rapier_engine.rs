@@ -14,11 +14,13 @@
 //!   by the maximum as MuJoCo's do;
 //! - further generalized forces (`qfrc_applied`: MuJoCo's own, and Swimmer's fluid forces that
 //!   [`crate::engine::Engine`] computes with MuJoCo's model) likewise;
-//! - gravity and the timestep are the model's; `substeps` splits the timestep.
+//! - gravity and the timestep are the model's; `substeps` splits the timestep;
+//! - MuJoCo's soft joint limits and contacts as rapier's soft constraints ([`softness`]): a
+//!   limited joint's own softness from its solref_limit/solimp_limit, and the world's contact
+//!   softness from the candidate pairs' solref/solimp (rapier has one per world).
 //!
-//! Not yet: free roots (Ant, Humanoid), joint-limit softness from solref, contact softness from
-//! solref/solimp, and the derived quantities from rapier's contact forces: the constructor
-//! refuses a model with a free joint.
+//! Not yet: free roots (Ant, Humanoid) and the derived quantities from rapier's contact forces:
+//! the constructor refuses a model with a free joint.
 
 use crate::model::{JointKind, Model};
 use crate::rapier_bridge::RapierRobot;
@@ -38,6 +40,33 @@ pub fn default_substeps(model: &Model) -> usize {
         crate::model::Integrator::Euler => 1,
         crate::model::Integrator::Rk4 => 16,
     }
+}
+
+/// Rapier's spring coefficients for a MuJoCo soft constraint. MuJoCo's reference acceleration
+/// `-B v - K r` (K, B from solref and solimp's dmax, with the timeconst kept >= 2 timesteps as
+/// MuJoCo does) is a spring-damper on the violation r with angular frequency sqrt(K) and damping
+/// ratio B / (2 sqrt(K)); rapier's soft constraint is parameterised by exactly those two (in Hz
+/// and as a ratio). For solref (tau, zeta) that is 1 / (2 pi dmax tau zeta) Hz and zeta. On the
+/// committed traces (2026-12-18) this took Hopper-v4's one-step p95 from 2.6e-2 to 5.4e-3 and
+/// Walker2d-v4's from 1.55 to 6.6e-2 (rapier's joint limits default to 1e6 Hz, rigid); halving or
+/// doubling the frequency, or a damping ratio of 5, did no better on any task.
+pub fn softness(model: &Model, solref: &[f64; 2], solimp: &[f64; 5]) -> SpringCoefficients<f64> {
+    let (k, b) = crate::constraint::ref_coefficients(model, solref, solimp);
+    let omega = k.sqrt();
+    SpringCoefficients { natural_frequency: omega / (2.0 * std::f64::consts::PI), damping_ratio: b / (2.0 * omega) }
+}
+
+/// The contact softness of the world: that of the most of MuJoCo's candidate pairs (rapier has
+/// one for all contacts; every robot here has one value for all its pairs).
+fn contact_softness(model: &Model) -> Option<SpringCoefficients<f64>> {
+    let mut counts: Vec<(([f64; 2], [f64; 5]), usize)> = Vec::new();
+    for p in &model.pairs {
+        match counts.iter_mut().find(|(k, _)| *k == (p.solref, p.solimp)) {
+            Some((_, n)) => *n += 1,
+            None => counts.push(((p.solref, p.solimp), 1)),
+        }
+    }
+    counts.iter().max_by_key(|(_, n)| *n).map(|((r, i), _)| softness(model, r, i))
 }
 
 /// One robot in its own rapier world.
@@ -132,8 +161,19 @@ impl RapierEngine {
                 mb.link_mut(id).expect("multibody link").joint.data.set_contacts_enabled(false);
             }
         }
-        let params =
+        for j in model.joints.iter().filter(|j| j.limited) {
+            let h = robot.link_joint[j.link].expect("hinge/slide link has a multibody joint");
+            let (mb, id) = robot.multibodies.get_mut(h).expect("multibody joint");
+            let s = softness(model, &j.solref_limit, &j.solimp_limit);
+            mb.link_mut(id).expect("multibody link").joint.data.softness = s;
+        }
+        let mut params =
             IntegrationParameters { dt: model.opt.timestep, num_solver_iterations: substeps, ..Default::default() };
+        if let Some(s) = contact_softness(model) {
+            // The robots touch the world's fixed ground: the static softness is the one in use.
+            params.contact_softness = s;
+            params.static_contact_softness = s;
+        }
         let g = model.opt.gravity;
         Ok(RapierEngine {
             robot,
@@ -243,5 +283,38 @@ impl RapierEngine {
                 JointKind::Free => unreachable!("refused in new"),
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A bare model with `timestep` (softness reads only the options).
+    fn model(timestep: f64) -> Model {
+        let urdf = include_str!("../../assets/urdf/hopper.urdf");
+        let side = include_str!("../../assets/urdf/hopper.toml");
+        let mut m = Model::from_urdf_str(urdf, side, "assets/urdf/hopper.urdf").expect("hopper compiles");
+        m.opt.timestep = timestep;
+        m
+    }
+
+    #[test]
+    fn softness_is_mujocos_spring_damper() {
+        let m = model(0.002);
+        let imp = [0.9, 0.95, 0.001, 0.5, 2.0];
+        let s = softness(&m, &[0.02, 1.0], &imp);
+        let hz = 1.0 / (2.0 * std::f64::consts::PI * 0.95 * 0.02);
+        assert!((s.natural_frequency - hz).abs() < 1e-9 * hz && (s.damping_ratio - 1.0).abs() < 1e-12, "{s:?}");
+        let s = softness(&m, &[0.02, 0.5], &imp);
+        assert!((s.damping_ratio - 0.5).abs() < 1e-12 && (s.natural_frequency - 2.0 * hz).abs() < 1e-9 * hz);
+        // A timeconst under two timesteps is raised to two, as MuJoCo does.
+        let s = softness(&m, &[0.001, 1.0], &imp);
+        assert!((s.natural_frequency - 1.0 / (2.0 * std::f64::consts::PI * 0.95 * 0.004)).abs() < 1e-6);
+        // Negative solref: (-stiffness, -damping), scaled by dmax as MuJoCo does.
+        let s = softness(&m, &[-400.0, -10.0], &imp);
+        let (k, b) = (400.0 / (0.95 * 0.95), 10.0 / 0.95);
+        assert!((s.natural_frequency - k.sqrt() / (2.0 * std::f64::consts::PI)).abs() < 1e-9);
+        assert!((s.damping_ratio - b / (2.0 * k.sqrt())).abs() < 1e-12);
     }
 }
