@@ -1,11 +1,15 @@
-//! Learning checks in CI: every off-policy algorithm with its defaults (otr's default variant;
-//! trust-pcl with smaller networks)
-//! reaches an evaluation return >= 900 on InvertedPendulum-v4 on seeds 1 and 2,
-//! within a budget of env steps per algorithm (`start_steps` 1000; evaluation every 2000 steps
-//! over 10 deterministic episodes; the run stops at the first evaluation >= 900), and the run
-//! directory has its files. Each budget is about 1.5x the steps the slower seed needed when it was
-//! set (in the test's comment; measured 2026-12-18 on an AMD EPYC 7003-series, AVX2), so a broken
-//! algorithm fails while chaos between CPUs does not.
+//! Learning checks in CI: every off-policy algorithm reaches an evaluation return >= 900 on
+//! InvertedPendulum-v4 on seeds 1 and 2, within a budget of env steps per algorithm
+//! (`start_steps` 1000; evaluation every 1000 steps over 10 deterministic episodes; the run stops
+//! at the first evaluation >= 900), and the run directory has its files. otr runs its default
+//! configuration (the `tr` variant, 256x256 networks); the baselines and trust-pcl run their
+//! defaults with 64x64 networks: the update is the same code at any width, and at 256x256 they
+//! cost ~10x more per step (sac, td3 and ddpg took ~1000 of learn.rs's ~1100 s on a Zen 1 with
+//! them), while otr's learning test is the one issue 14 asks for as configured.
+//! Each budget is about 1.5x the steps the slower seed needed when it was set (in the test's
+//! comment; measured 2026-12-18 on an AMD EPYC Zen 3, family 25 model 1), so a broken algorithm
+//! fails while chaos between CPUs does not.
+//! One learner thread each: the harness runs tests side by side, one per core.
 //! Each test prints the step it solved at and its wall time (`-- --nocapture`).
 
 use rl::config::TrainConfig;
@@ -17,7 +21,7 @@ use std::sync::Arc;
 fn run(algo: &str, seed: u64, budget: usize, extra: &str) -> (f64, usize) {
     let toml = format!(
         "env = \"InvertedPendulum-v4\"\nalgo = \"{algo}\"\nsteps = {budget}\nseed = {seed}\nstart_steps = 1000\n\
-         checkpoint_every = 1000000\nstop_at_return = 900.0\n{extra}"
+         eval_every = 1000\ncheckpoint_every = 1000000\nstop_at_return = 900.0\nthreads = 1\n{extra}"
     );
     let cfg = TrainConfig::from_toml_over_default(&toml).unwrap();
     let out = std::env::temp_dir().join(format!("rl-learn-{algo}-s{seed}-{}", std::process::id()));
@@ -50,63 +54,68 @@ fn learns_with(algo: &str, seed: u64, budget: usize, extra: &str) {
     assert!(best >= 900.0, "{algo} seed {seed}: best evaluation {best} by step {step}");
 }
 
-// sac (SB3's defaults): solved at 16k / 18k steps (seeds 1 / 2).
+/// The baselines' test networks (module doc).
+fn small(algo: &str) -> String {
+    format!("[{algo}]\nhidden = [64, 64]\n")
+}
+
+// sac (SB3's defaults, 64x64): solved at 24k / 21k steps (seeds 1 / 2).
 #[test]
 fn sac_learns_inverted_pendulum_seed_1() {
-    learns("sac", 1, 30_000);
+    learns_with("sac", 1, 36_000, &small("sac"));
 }
 
 #[test]
 fn sac_learns_inverted_pendulum_seed_2() {
-    learns("sac", 2, 30_000);
+    learns_with("sac", 2, 36_000, &small("sac"));
 }
 
-// trust-pcl with the authors' MuJoCo defaults but 64x64 networks: solved at 142k / 142k steps
-// (seeds 1 / 2; 2026-12-18, AMD EPYC Zen 1: 35 / 33 s, the two side by side on the idle 2 cores). With its 256x256 defaults it solves at 94k / 96k, at about 10x the compute per step
-// (too slow for CI: README, "Trust-PCL").
+// trust-pcl with the authors' MuJoCo defaults, 64x64: solved at 141k / 141k steps (seeds 1 / 2;
+// 35 / 33 s side by side on an idle Zen 1). With its 256x256 defaults it solves at 94k / 96k, at
+// about 10x the compute per step (README, "Trust-PCL").
 #[test]
 fn trust_pcl_learns_inverted_pendulum_seed_1() {
-    learns_with("trust-pcl", 1, 210_000, "[trust-pcl]\nhidden = [64, 64]\n");
+    learns_with("trust-pcl", 1, 210_000, &small("trust-pcl"));
 }
 
 #[test]
 fn trust_pcl_learns_inverted_pendulum_seed_2() {
-    learns_with("trust-pcl", 2, 210_000, "[trust-pcl]\nhidden = [64, 64]\n");
+    learns_with("trust-pcl", 2, 210_000, &small("trust-pcl"));
 }
 
-// otr's default (the `tr` variant): solved at 8k / 8k steps.
+// otr's default (the `tr` variant, 256x256): solved at 7k / 8k steps.
 #[test]
 fn otr_learns_inverted_pendulum_seed_1() {
-    learns("otr", 1, 20_000);
+    learns("otr", 1, 12_000);
 }
 
 #[test]
 fn otr_learns_inverted_pendulum_seed_2() {
-    learns("otr", 2, 20_000);
+    learns("otr", 2, 12_000);
 }
 
-// ddpg (Spinning Up's defaults): solved at 16k / 18k steps.
+// ddpg (Spinning Up's defaults, 64x64): solved at 16k / 17k steps.
 #[test]
 fn ddpg_learns_inverted_pendulum_seed_1() {
-    learns("ddpg", 1, 30_000);
+    learns_with("ddpg", 1, 26_000, &small("ddpg"));
 }
 
 #[test]
 fn ddpg_learns_inverted_pendulum_seed_2() {
-    learns("ddpg", 2, 30_000);
+    learns_with("ddpg", 2, 26_000, &small("ddpg"));
 }
 
-// td3 with Spinning Up's defaults: solved at 28k / 26k steps. Its actor and target networks move
-// on every second gradient step (policy_delay 2), one gradient step per env step: half as often
-// as ddpg's, and it needs about that much longer (with updates_per_step = 2 it solved at 12k).
+// td3 with Spinning Up's defaults (64x64): solved at 26k / 24k steps. Its actor and target
+// networks move on every second gradient step (policy_delay 2), one gradient step per env step:
+// half as often as ddpg's, and it needs about that much longer.
 #[test]
 fn td3_learns_inverted_pendulum_seed_1() {
-    learns("td3", 1, 40_000);
+    learns_with("td3", 1, 40_000, &small("td3"));
 }
 
 #[test]
 fn td3_learns_inverted_pendulum_seed_2() {
-    learns("td3", 2, 40_000);
+    learns_with("td3", 2, 40_000, &small("td3"));
 }
 
 /// otr's paper variant (Algorithm 1 and Table I as written) does not learn InvertedPendulum-v4:
