@@ -9,7 +9,13 @@ to last about `--seconds` (calibrated per id by a short first run), since a frac
 is too short to time on a shared machine. Needs a release build of `rl`
 (cargo build --release -p rl).
 
+With `--rapier`, each id is also run on the rapier engine (`rl bench sim --kwargs
+'{"physics":"rapier"}'`, one thread, default substeps and, with `--rapier-substeps S`, S substeps
+too) beside the same mj_step figure, with the resident memory per env instance of each engine
+(`rss_bytes_per_env` of a 64-env run), written to BENCHMARKS-rapier.md.
+
 Usage: python tools/bench_compare.py [--envs Hopper-v4,Hopper-v5] [--steps 100000] [--seconds 3] [--repeats 3]
+       python tools/bench_compare.py --rapier [--rapier-substeps 4] --envs Hopper-v4,Walker2d-v4
 """
 import argparse
 import json
@@ -26,14 +32,18 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 RL = os.path.join(ROOT, "target", "release", "rl")
 
 
-def ours_cmd(env_id, steps, envs=1, threads=1):
+def ours_cmd(env_id, steps, envs=1, threads=1, kwargs=None):
     return [RL, "bench", "sim", "--env", env_id, "--steps", str(steps), "--envs", str(envs),
-            "--threads", str(threads), "--json"]
+            "--threads", str(threads), "--kwargs", json.dumps(kwargs or {}), "--json"]
 
 
-def ours(env_id, steps, envs=1, threads=1):
-    out = subprocess.run(ours_cmd(env_id, steps, envs, threads), check=True, capture_output=True, text=True)
-    return json.loads(out.stdout)["env_steps_per_s"]
+def ours_json(env_id, steps, envs=1, threads=1, kwargs=None):
+    out = subprocess.run(ours_cmd(env_id, steps, envs, threads, kwargs), check=True, capture_output=True, text=True)
+    return json.loads(out.stdout)
+
+
+def ours(env_id, steps, envs=1, threads=1, kwargs=None):
+    return ours_json(env_id, steps, envs, threads, kwargs)["env_steps_per_s"]
 
 
 def independent(env_id, steps, processes):
@@ -58,14 +68,65 @@ def cpu_name():
     return platform.processor()
 
 
+def rapier_table(a):
+    """Our two engines and mj_step, one thread each, side by side per id."""
+    variants = [("default substeps", {"physics": "rapier"})]
+    if a.rapier_substeps:
+        variants.append((f"{a.rapier_substeps} substeps", {"physics": "rapier", "rapier_substeps": a.rapier_substeps}))
+    rows = []
+    for env_id in a.envs.split(","):
+        mj_steps = max(a.steps, int(ours(env_id, 2000) * a.seconds))
+        rap_steps = [max(2000, int(ours(env_id, 500, kwargs=k) * a.seconds)) for _, k in variants]
+        o1, mj, rap = [], [], [[] for _ in variants]
+        for _ in range(a.repeats):
+            o1.append(ours(env_id, mj_steps))
+            mj.append(bench(env_id, a.steps, 0)["env_steps_per_s"])
+            for i, (_, k) in enumerate(variants):
+                rap[i].append(ours(env_id, rap_steps[i], kwargs=k))
+        mem = [ours_json(env_id, 6400, envs=64)["rss_bytes_per_env"],
+               ours_json(env_id, 640, envs=64, kwargs=variants[0][1])["rss_bytes_per_env"]]
+        r = (env_id, statistics.median(o1), statistics.median(mj), [statistics.median(x) for x in rap], mem)
+        rows.append(r)
+        print(f"{env_id}: mujoco engine {r[1]:.0f}, mj_step {r[2]:.0f}, rapier {', '.join(f'{x:.0f}' for x in r[3])}",
+              file=sys.stderr)
+    cols = " | ".join(f"rapier, {name} | vs mj_step" for name, _ in variants)
+    lines = [
+        "# Benchmarks: the rapier engine", "",
+        "One thread each, measured side by side in one run of `python tools/bench_compare.py --rapier "
+        f"--envs {a.envs} --steps {a.steps} --seconds {a.seconds} --repeats {a.repeats}"
+        + (f" --rapier-substeps {a.rapier_substeps}" if a.rapier_substeps else "") + "` (medians of the repeats).", "",
+        f"Machine: {cpu_name()}, {os.cpu_count()} cores. MuJoCo side: {version_text()}.", "",
+        "- **MuJoCo engine**: `rl bench sim --env ID` (whole env steps, uniform random actions, reset on termination).",
+        f"- **mj_step**: `tools/bench_mujoco.py ID --steps {a.steps}` (time inside mj_step only).",
+        "- **rapier**: `rl bench sim --env ID --kwargs '{\"physics\":\"rapier\"}'` (whole env steps as above).",
+        "- **memory**: resident bytes per env instance of a 64-env `rl bench sim`.", "",
+        f"| env | MuJoCo engine (env steps/s) | mj_step | {cols} | memory per env, MuJoCo engine / rapier (KiB) |",
+        "|---|---:|---:|" + "---:|---:|" * len(variants) + "---:|",
+    ]
+    for env_id, o1, mj, rap, mem in rows:
+        cells = " | ".join(f"{x:,.0f} | {x / mj:.2f}x" for x in rap)
+        kib = " / ".join("-" if m is None else f"{m / 1024:,.0f}" for m in mem)
+        lines.append(f"| {env_id} | {o1:,.0f} | {mj:,.0f} | {cells} | {kib} |")
+    out = a.out if a.out != DEFAULT_OUT else os.path.join(ROOT, "BENCHMARKS-rapier.md")
+    with open(out, "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
+DEFAULT_OUT = os.path.join(ROOT, "BENCHMARKS.md")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--envs", default="Hopper-v4,Hopper-v5")
     ap.add_argument("--steps", type=int, default=100000)
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--out", default=os.path.join(ROOT, "BENCHMARKS.md"))
+    ap.add_argument("--out", default=DEFAULT_OUT)
+    ap.add_argument("--rapier", action="store_true", help="compare the rapier engine (BENCHMARKS-rapier.md)")
+    ap.add_argument("--rapier-substeps", type=int, default=0, help="with --rapier: also this many substeps")
     a = ap.parse_args()
+    if a.rapier:
+        return rapier_table(a)
     cores = os.cpu_count()
     rows = []
     for env_id in a.envs.split(","):
