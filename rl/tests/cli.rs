@@ -81,6 +81,37 @@ fn replay_writes_one_line_per_trace_line() {
     }
 }
 
+/// `--kwargs` reaches the env on `replay` and `bench sim`: the rapier engine replays MuJoCo's
+/// trace near it but not to MuJoCo's last bits, and a free root is refused with its joint named.
+#[test]
+fn replay_and_bench_sim_take_kwargs() {
+    let trace = data("Hopper-v4.trace.jsonl.gz");
+    let report = |kwargs: Option<&str>| -> serde_json::Value {
+        let out = tmp("kw.jsonl");
+        let mut args = vec!["replay", "--trace", &trace, "--report", "--out", out.to_str().unwrap()];
+        if let Some(k) = kwargs {
+            args.extend(["--kwargs", k]);
+        }
+        let o = rl(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_str(String::from_utf8_lossy(&o.stderr).lines().last().unwrap()).unwrap()
+    };
+    let (mujoco, rapier) = (report(None), report(Some(r#"{"physics":"rapier"}"#)));
+    let median = |v: &serde_json::Value| v["qpos_err_median"].as_f64().unwrap();
+    assert!(median(&mujoco) < 1e-12 && median(&rapier) > 1e-6 && median(&rapier) < 1e-3, "{mujoco} {rapier}");
+    let o = rl(&["replay", "--trace", &data("Ant-v4.trace.jsonl.gz"), "--kwargs", r#"{"physics":"rapier"}"#]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("free joint") && err.contains("'root'"), "{err}");
+    let o =
+        rl(&["bench", "sim", "--env", "Hopper-v4", "--steps", "500", "--kwargs", r#"{"physics":"rapier"}"#, "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["kwargs"]["physics"], "rapier");
+    assert_eq!(v["unstable"], 0);
+    let o = rl(&["bench", "sim", "--env", "Hopper-v4", "--kwargs", "[1]", "--json"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--kwargs"));
+}
+
 #[test]
 fn replay_errors_name_the_file_and_line() {
     let good = trace_text();
