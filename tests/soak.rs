@@ -11,11 +11,12 @@
 //! reward and the info values.
 //!
 //! `soak_20k_steps_per_env` runs in CI; the 1e6-step variant is run by hand:
-//! `cargo test --release --test soak -- --ignored`.
+//! `cargo test --release --test soak -- --ignored`. The same soaks run on the rapier engine
+//! (`physics: "rapier"`) for every id it steps, 5k steps each in CI (rapier is ~10x slower).
 
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use robots::{make_default, BoxSpace, Env, EnvError, VecEnv, ENV_IDS};
+use robots::{make, make_default, BoxSpace, Env, EnvError, VecEnv, ENV_IDS};
 
 /// What a soak saw, for the summary line.
 #[derive(Debug, Default)]
@@ -80,8 +81,8 @@ fn assert_rejected(id: &str, env: &mut dyn Env, action: &[f64], t: usize) {
     );
 }
 
-fn soak(id: &str, steps: usize, seed: u64) -> Stats {
-    let mut env = make_default(id).unwrap();
+fn soak(id: &str, kwargs: &serde_json::Map<String, serde_json::Value>, steps: usize, seed: u64) -> Stats {
+    let mut env = make(id, kwargs).unwrap();
     let (space, dim, adim) = (env.action_space(), env.obs_dim(), env.action_dim());
     let mut rng = StdRng::seed_from_u64(seed);
     let mut stats = Stats::default();
@@ -142,8 +143,29 @@ fn soak(id: &str, steps: usize, seed: u64) -> Stats {
 
 /// Soak every env, one thread per env; report all failures, not just the first.
 fn soak_all(steps: usize) {
+    soak_ids(ENV_IDS, &serde_json::Map::new(), steps);
+}
+
+/// The rapier engine's kwargs, and the ids it steps: all but those with a free root (Ant,
+/// Humanoid), which it refuses by name rather than stepping wrongly.
+fn rapier_ids() -> (serde_json::Map<String, serde_json::Value>, Vec<&'static str>) {
+    let kwargs = serde_json::json!({"physics": "rapier"}).as_object().unwrap().clone();
+    let mut ids = Vec::new();
+    for &id in ENV_IDS {
+        match make(id, &kwargs) {
+            Ok(_) => ids.push(id),
+            Err(e) => assert!(
+                (id.starts_with("Ant") || id.starts_with("Humanoid")) && e.to_string().contains("free joint"),
+                "{id} refused on rapier: {e}"
+            ),
+        }
+    }
+    (kwargs, ids)
+}
+
+fn soak_ids(ids: &[&str], kwargs: &serde_json::Map<String, serde_json::Value>, steps: usize) {
     let results: Vec<(&str, std::thread::Result<Stats>)> = std::thread::scope(|s| {
-        let handles: Vec<_> = ENV_IDS
+        let handles: Vec<_> = ids
             .iter()
             .enumerate()
             .map(|(i, &id)| {
@@ -151,7 +173,7 @@ fn soak_all(steps: usize) {
                     id,
                     std::thread::Builder::new()
                         .name(id.into())
-                        .spawn_scoped(s, move || soak(id, steps, 1000 + i as u64))
+                        .spawn_scoped(s, move || soak(id, kwargs, steps, 1000 + i as u64))
                         .unwrap(),
                 )
             })
@@ -161,7 +183,7 @@ fn soak_all(steps: usize) {
     let mut failed = Vec::new();
     for (id, r) in results {
         match r {
-            Ok(st) => eprintln!("{id}: {steps} steps: {st:?}"),
+            Ok(st) => eprintln!("{id} {kwargs:?}: {steps} steps: {st:?}"),
             Err(_) => failed.push(id),
         }
     }
@@ -177,6 +199,20 @@ fn soak_20k_steps_per_env() {
 #[ignore = "long: run by hand with `cargo test --release --test soak -- --ignored`"]
 fn soak_1e6_steps_per_env() {
     soak_all(1_000_000);
+}
+
+#[test]
+fn soak_rapier_5k_steps_per_env() {
+    let (kwargs, ids) = rapier_ids();
+    assert_eq!(ids.len(), ENV_IDS.len() - 4, "every id without a free root steps on rapier: {ids:?}");
+    soak_ids(&ids, &kwargs, 5_000);
+}
+
+#[test]
+#[ignore = "long: run by hand with `cargo test --release --test soak -- --ignored`"]
+fn soak_rapier_1e6_steps_per_env() {
+    let (kwargs, ids) = rapier_ids();
+    soak_ids(&ids, &kwargs, 1_000_000);
 }
 
 #[test]
