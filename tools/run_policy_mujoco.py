@@ -40,6 +40,22 @@ def load_policy(path):
     return act
 
 
+def episode_returns(policy, env_id, episodes, seed):
+    """Returns of `episodes` episodes of the policy file, the episode k reset with seed + k."""
+    act = load_policy(policy)
+    env, _ = make(env_id)
+    returns = []
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        total, done = 0.0, False
+        while not done:
+            obs, r, term, trunc, _ = env.step(act(obs))
+            total += r
+            done = term or trunc
+        returns.append(total)
+    return returns
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("policy")
@@ -47,17 +63,7 @@ def main():
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
-    act = load_policy(a.policy)
-    env, _ = make(a.env_id)
-    returns = []
-    for ep in range(a.episodes):
-        obs, _ = env.reset(seed=a.seed + ep)
-        total, done = 0.0, False
-        while not done:
-            obs, r, term, trunc, _ = env.step(act(obs))
-            total += r
-            done = term or trunc
-        returns.append(total)
+    returns = episode_returns(a.policy, a.env_id, a.episodes, a.seed)
     print(json.dumps({"env": a.env_id, "episodes": a.episodes, "mean_return": float(np.mean(returns)),
                       "std_return": float(np.std(returns)), "returns": returns}))
 

@@ -29,24 +29,12 @@ def ours(policy, env_id, episodes, seed, kwargs):
 
 def real_mujoco(policy, env_id, episodes, seed):
     try:
-        import numpy as np
-        from common import make
-        from run_policy_mujoco import load_policy
+        from run_policy_mujoco import episode_returns
     except ImportError as e:
         print(f"real MuJoCo skipped: {e}", file=sys.stderr)
         return None
-    act = load_policy(policy)
-    env, _ = make(env_id)
-    returns = []
-    for ep in range(episodes):
-        obs, _ = env.reset(seed=seed + ep)
-        total, done = 0.0, False
-        while not done:
-            obs, r, term, trunc, _ = env.step(act(obs))
-            total += r
-            done = term or trunc
-        returns.append(total)
-    return float(np.mean(returns))
+    returns = episode_returns(policy, env_id, episodes, seed)
+    return sum(returns) / len(returns)
 
 
 def main():
