@@ -29,23 +29,28 @@ fn report(id: &str, extra: serde_json::Value) -> Fidelity {
     f
 }
 
-/// Per id, with the default substeps and the soft limits and contacts mapped from solref/solimp
-/// (2026-12-18): next_qpos max-error median and p95 over all lines, the median over
-/// constraint-free lines, and next_qvel RMS/std. Issue 15's targets: median <= 1e-3, p95 <= 1e-2,
+/// Per id, with the default substeps, the soft limits and contacts mapped from solref/solimp and
+/// rapier's soft constraints without their stabilization pass (2026-12-18, AMD EPYC Zen 3):
+/// next_qpos max-error median and p95 over all lines, the median over constraint-free lines, and
+/// next_qvel RMS/std. Issue 15's targets for the tasks with contacts: median <= 1e-3, p95 <= 1e-2,
 /// constraint-free <= 1e-4, RMS/std <= 0.1.
-const MEASURED: [(&str, f64, f64, f64, f64); 5] = [
-    ("InvertedPendulum-v4", 7.36e-4, 1.64e-2, 1.74e-4, 0.140),
-    ("Hopper-v4", 2.38e-4, 5.29e-3, 5.07e-5, 0.147),
-    ("Walker2d-v4", 5.04e-3, 6.59e-2, 2.67e-4, 0.181),
-    ("HalfCheetah-v4", 9.16e-3, 5.23e-2, 3.42e-3, 0.134),
+const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
+    ("InvertedPendulum-v4", 7.36e-4, 8.94e-3, 1.74e-4, 0.0725),
+    ("Hopper-v4", 2.41e-4, 3.49e-3, 5.07e-5, 0.0821),
+    ("Walker2d-v4", 4.01e-3, 4.39e-2, 2.67e-4, 0.139),
+    // Its constraint-free error is rapier's semi-implicit Coriolis term (3.5e-11 without it).
+    ("HalfCheetah-v4", 8.32e-3, 5.32e-2, 3.41e-3, 0.147),
     // Fluid forces from MuJoCo's model, held over the timestep's 16 rapier substeps.
-    ("Swimmer-v4", 4.13e-4, 1.96e-3, 4.08e-4, 0.0245),
+    ("Swimmer-v4", 4.13e-4, 1.83e-3, 4.08e-4, 0.0139),
+    // Free roots: rapier's free root at the torso's centre of mass.
+    ("Ant-v4", 2.33e-2, 4.07e-2, 2.92e-3, 0.198),
+    ("Humanoid-v4", 8.53e-3, 6.22e-2, 4.04e-4, 0.185),
 ];
 
 /// Each id within 2x its measured figures (the errors are deterministic; 2x leaves room for a
 /// platform's last bits, not for a change that moves the engine away from MuJoCo).
 #[test]
-fn hinge_and_slide_robots_step_near_mujoco() {
+fn every_robot_steps_near_mujoco() {
     for (id, median, p95, free, qvel) in MEASURED {
         let f = report(id, json!({}));
         assert!(f.free_lines > 0, "{id}: the trace has constraint-free lines");
@@ -53,26 +58,61 @@ fn hinge_and_slide_robots_step_near_mujoco() {
             f.qpos_err_median <= 2.0 * median
                 && f.qpos_err_p95 <= 2.0 * p95
                 && f.free_qpos_err_median <= 2.0 * free
-                && f.qvel_norm_rms <= 2.0 * qvel,
+                && f.qvel_norm_rms <= 2.0 * qvel
+                && f.terminated_agreement >= 0.99,
             "{id}: {f:?}"
         );
     }
 }
 
-/// Hopper-v4 (v4 and v5) meets issue 15's one-step position targets: median, p95 and
-/// constraint-free lines, and terminated agreement; its next_qvel RMS/std (0.15) does not yet.
+/// Hopper (v4 and v5) meets every one-step target of issue 15: median, p95, constraint-free
+/// lines, next_qvel RMS/std and terminated agreement.
 #[test]
-fn hopper_meets_the_position_targets() {
+fn hopper_meets_the_one_step_targets() {
     for id in ["Hopper-v4", "Hopper-v5"] {
         let f = report(id, json!({}));
         assert!(
             f.qpos_err_median <= 1e-3
                 && f.qpos_err_p95 <= 1e-2
                 && f.free_qpos_err_median <= 1e-4
+                && f.qvel_norm_rms <= 0.1
                 && f.terminated_agreement >= 0.99,
             "{id}: {f:?}"
         );
     }
+}
+
+/// Ant's observation with contact forces (`use_contact_forces`) on rapier: cfrc_ext comes from
+/// rapier's contact impulses, on the bodies MuJoCo has them on. Measured 2026-12-18 on the
+/// committed trace (40,320 entries): 1,932 non-zero in both, 108 in MuJoCo's only, 1,308 in
+/// rapier's only (rapier's feet touch down in more lines); cosine similarity 0.67.
+#[test]
+fn ant_contact_forces_come_from_rapier_contacts() {
+    let path = format!("{}/tests/data/Ant-v4.contact_forces.trace.jsonl.gz", env!("CARGO_MANIFEST_DIR"));
+    let (trace, _) = Trace::read(&path).unwrap();
+    let mut k = trace.header.kwargs.clone();
+    k.insert("physics".into(), "rapier".into());
+    let mut env = robots::make("Ant-v4", &k).unwrap();
+    let ours = replay_onestep(&trace, env.as_mut()).unwrap();
+    let (mut both, mut theirs_only, mut ours_only, mut products, mut norms) = (0, 0, 0, 0.0, [0.0, 0.0]);
+    for (line, mine) in trace.lines.iter().zip(&ours) {
+        let (a, b) = (&line.next_obs[27..], &mine.next_obs[27..]);
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            match (*x != 0.0, *y != 0.0) {
+                (true, true) => both += 1,
+                (true, false) => theirs_only += 1,
+                (false, true) => ours_only += 1,
+                _ => {}
+            }
+            products += x * y;
+            norms[0] += x * x;
+            norms[1] += y * y;
+        }
+    }
+    let cosine = products / (norms[0] * norms[1]).sqrt();
+    eprintln!("Ant-v4 cfrc_ext on rapier: both {both}, MuJoCo only {theirs_only}, rapier only {ours_only}; cosine {cosine:.3}");
+    assert!(both > 10 * theirs_only.max(1) / 2 && cosine > 0.5, "{both} {theirs_only} {ours_only} {cosine}");
 }
 
 /// `rapier_substeps` reaches the engine: one substep instead of RK4's default 16 moves Hopper's
@@ -83,13 +123,10 @@ fn substeps_are_a_parameter() {
     assert!(one.free_qpos_err_median > 4e-4, "{one:?}");
 }
 
-/// A model with a free root is refused with its joint's name, not stepped wrongly; a physics
-/// that does not exist, and substeps without rapier, are errors naming the keyword.
+/// A physics that does not exist, and substeps without rapier, are errors naming the keyword.
 #[test]
 fn bad_physics_choices_are_errors() {
     let err = |id: &str, k: serde_json::Value| robots::make(id, &kwargs(k)).err().expect("refused").to_string();
-    let e = err("Ant-v4", json!({"physics": "rapier"}));
-    assert!(e.contains("free joint") && e.contains("root"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "bullet"}));
     assert!(e.contains("'physics'") && e.contains("bullet"), "{e}");
     let e = err("Hopper-v4", json!({"rapier_substeps": 4}));

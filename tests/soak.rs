@@ -146,21 +146,9 @@ fn soak_all(steps: usize) {
     soak_ids(ENV_IDS, &serde_json::Map::new(), steps);
 }
 
-/// The rapier engine's kwargs, and the ids it steps: all but those with a free root (Ant,
-/// Humanoid), which it refuses by name rather than stepping wrongly.
-fn rapier_ids() -> (serde_json::Map<String, serde_json::Value>, Vec<&'static str>) {
-    let kwargs = serde_json::json!({"physics": "rapier"}).as_object().unwrap().clone();
-    let mut ids = Vec::new();
-    for &id in ENV_IDS {
-        match make(id, &kwargs) {
-            Ok(_) => ids.push(id),
-            Err(e) => assert!(
-                (id.starts_with("Ant") || id.starts_with("Humanoid")) && e.to_string().contains("free joint"),
-                "{id} refused on rapier: {e}"
-            ),
-        }
-    }
-    (kwargs, ids)
+/// The rapier engine's kwargs.
+fn rapier() -> serde_json::Map<String, serde_json::Value> {
+    serde_json::json!({"physics": "rapier"}).as_object().unwrap().clone()
 }
 
 fn soak_ids(ids: &[&str], kwargs: &serde_json::Map<String, serde_json::Value>, steps: usize) {
@@ -203,16 +191,13 @@ fn soak_1e6_steps_per_env() {
 
 #[test]
 fn soak_rapier_5k_steps_per_env() {
-    let (kwargs, ids) = rapier_ids();
-    assert_eq!(ids.len(), ENV_IDS.len() - 4, "every id without a free root steps on rapier: {ids:?}");
-    soak_ids(&ids, &kwargs, 5_000);
+    soak_ids(ENV_IDS, &rapier(), 5_000);
 }
 
 #[test]
 #[ignore = "long: run by hand with `cargo test --release --test soak -- --ignored`"]
 fn soak_rapier_1e6_steps_per_env() {
-    let (kwargs, ids) = rapier_ids();
-    soak_ids(&ids, &kwargs, 1_000_000);
+    soak_ids(ENV_IDS, &rapier(), 1_000_000);
 }
 
 #[test]

@@ -82,7 +82,7 @@ fn replay_writes_one_line_per_trace_line() {
 }
 
 /// `--kwargs` reaches the env on `replay` and `bench sim`: the rapier engine replays MuJoCo's
-/// trace near it but not to MuJoCo's last bits, and a free root is refused with its joint named.
+/// trace near it but not to MuJoCo's last bits, and an unknown physics is an error naming it.
 #[test]
 fn replay_and_bench_sim_take_kwargs() {
     let trace = data("Hopper-v4.trace.jsonl.gz");
@@ -99,9 +99,9 @@ fn replay_and_bench_sim_take_kwargs() {
     let (mujoco, rapier) = (report(None), report(Some(r#"{"physics":"rapier"}"#)));
     let median = |v: &serde_json::Value| v["qpos_err_median"].as_f64().unwrap();
     assert!(median(&mujoco) < 1e-12 && median(&rapier) > 1e-6 && median(&rapier) < 1e-3, "{mujoco} {rapier}");
-    let o = rl(&["replay", "--trace", &data("Ant-v4.trace.jsonl.gz"), "--kwargs", r#"{"physics":"rapier"}"#]);
+    let o = rl(&["replay", "--trace", &trace, "--kwargs", r#"{"physics":"bullet"}"#]);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("free joint") && err.contains("'root'"), "{err}");
+    assert!(!o.status.success() && err.contains("'physics'") && err.contains("bullet"), "{err}");
     let o =
         rl(&["bench", "sim", "--env", "Hopper-v4", "--steps", "500", "--kwargs", r#"{"physics":"rapier"}"#, "--json"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

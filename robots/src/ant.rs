@@ -21,7 +21,7 @@ use crate::env::{BoxSpace, Env, EnvError, Info, ObsBlock, Step};
 use crate::kwargs::Kwargs;
 use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
-use sim::derived::{self, Derived};
+use sim::derived::Derived;
 
 /// Keyword parameters; defaults per version in `defaults`.
 #[derive(Debug, Clone)]
@@ -236,7 +236,7 @@ impl Env for Ant {
         let before = self.main_xy();
         let stable = self.base.do_simulation(action)?;
         // Gymnasium calls mj_rnePostConstraint after stepping: cfrc_ext of the last RK stage.
-        derived::external_forces(&self.base.model, &self.base.data, &mut self.derived);
+        self.base.external_forces(&mut self.derived);
         self.cfrc_ext.copy_from_slice(&self.derived.cfrc_ext);
         Ok(crate::assemble_step(self, self.reward(before, action), stable))
     }

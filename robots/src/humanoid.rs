@@ -251,7 +251,7 @@ impl Env for Humanoid {
         let stable = self.base.do_simulation(action)?;
         // Gymnasium calls mj_rnePostConstraint after stepping: cfrc_ext of the last RK stage.
         let mut der = self.derived.borrow_mut();
-        derived::external_forces(&self.base.model, &self.base.data, &mut der);
+        self.base.external_forces(&mut der);
         self.cfrc_ext.copy_from_slice(&der.cfrc_ext);
         drop(der);
         Ok(crate::assemble_step(self, self.reward(before, action), stable))

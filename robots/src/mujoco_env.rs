@@ -135,6 +135,12 @@ impl MujocoEnv {
         Ok(stable)
     }
 
+    /// `cfrc_ext` of the last step (and the subtree centres it is about), from whichever engine steps
+    /// this env (see [`Engine::external_forces`]).
+    pub fn external_forces(&self, out: &mut sim::derived::Derived) {
+        self.engine.external_forces(&self.model, &self.data, out);
+    }
+
     /// qpos as it was before the last `do_simulation` (what a step's reward compares against).
     pub fn qpos_before_step(&self) -> &[f64] {
         &self.saved_qpos

@@ -3,6 +3,7 @@
 //! ctrl in `Data`) over the same compiled [`Model`], so a task never knows which one steps it.
 
 use crate::data::Data;
+use crate::derived::{self, Derived};
 use crate::model::Model;
 use crate::rapier_engine::{default_substeps, RapierEngine};
 use crate::{dynamics, fluid, kinematics, SimError};
@@ -82,6 +83,19 @@ impl Engine {
             r.set_state(m, qpos, qvel);
         }
         Ok(())
+    }
+
+    /// MuJoCo's `cfrc_ext` of the last step, with the subtree centres it is taken about (what
+    /// Gymnasium's mj_rnePostConstraint after a step gives): from the MuJoCo engine's constraint
+    /// forces, or from rapier's contact impulses.
+    pub fn external_forces(&self, m: &Model, d: &Data, out: &mut Derived) {
+        match self {
+            Engine::Mujoco => derived::external_forces(m, d, out),
+            Engine::Rapier(r) => {
+                derived::subtree_com(m, d, out);
+                r.contact_forces(m, out);
+            }
+        }
     }
 
     /// One physics timestep from `d`'s state with `d.ctrl` and `d.qfrc_applied` (MuJoCo's

@@ -22,6 +22,12 @@
 //!   the root body's world pose); [`RapierRobot::set_qpos`] writes the pose from `qpos[0..3]` and
 //!   the w,x,y,z quaternion `qpos[3..7]` into the root rigid body and lets forward kinematics read
 //!   it. Rapier orders the free root's DoFs as 3 linear then 3 angular like MuJoCo.
+//! * A free root's rapier body frame sits at the link's centre of mass ([`RapierRobot::frame_shift`]),
+//!   not at MuJoCo's body frame: rapier's free root integrates its translation coordinates with
+//!   the linear velocity its dynamics treat as the centre of mass's (the root has no lever arm
+//!   `shift23`), so a root whose centre of mass is off its frame (Humanoid's torso) would drift
+//!   by omega x c dt every step. With the frame at the centre of mass both agree; the rapier engine
+//!   converts MuJoCo's free-joint velocity (origin's, world axes; angular in local axes) to it.
 //! * Rapier orders DoFs by its own link order (`MultibodyLink::assembly_id`); [`RapierRobot::dof`]
 //!   maps each MuJoCo dof to its index in the multibody's generalized vectors.
 
@@ -54,6 +60,9 @@ pub struct RapierRobot {
     /// Index of each MuJoCo dof in the multibody's generalized coordinates (`NONE` for the dofs of
     /// a childless free body, which has no multibody).
     pub dof: Vec<usize>,
+    /// Where each link's rapier body frame sits in MuJoCo's link frame: the centre of mass for a
+    /// free root, zero for every other link (see the module doc).
+    pub frame_shift: Vec<Vector3<f64>>,
 }
 
 fn to_pose(iso: &Isometry3<f64>) -> Pose {
@@ -98,6 +107,20 @@ impl RapierRobot {
         let impulse_joints = ImpulseJointSet::new();
         let nl = model.links.len();
 
+        let frame_shift: Vec<Vector3<f64>> = model
+            .links
+            .iter()
+            .map(|l| {
+                let free = l.joint != NONE && model.joints[l.joint].kind == JointKind::Free;
+                if free && l.mass > 0.0 {
+                    l.com
+                } else {
+                    Vector3::zeros()
+                }
+            })
+            .collect();
+        let shift = |n: usize| Isometry3::from_parts(Translation3::from(frame_shift[n]), UnitQuaternion::identity());
+
         // Rigid bodies at the reference pose (the multibody's forward kinematics re-poses them).
         let mut world_pose = vec![Isometry3::identity(); nl];
         let mut link_body = Vec::with_capacity(nl);
@@ -107,8 +130,8 @@ impl RapierRobot {
             } else {
                 world_pose[n] = world_pose[l.parent] * l.origin;
                 RigidBodyBuilder::dynamic()
-                    .pose(to_pose(&world_pose[n]))
-                    .additional_mass_properties(link_mass_properties(l.mass, &l.com, &l.inertia))
+                    .pose(to_pose(&(world_pose[n] * shift(n))))
+                    .additional_mass_properties(link_mass_properties(l.mass, &(l.com - frame_shift[n]), &l.inertia))
                     .linear_damping(0.0)
                     .angular_damping(0.0)
                     // A sleeping link would be a fixed body to contacts, and writing multibody
@@ -123,7 +146,7 @@ impl RapierRobot {
         let mut link_joint = vec![None; nl];
         for n in 1..nl {
             let l = &model.links[n];
-            let origin = to_pose(&l.origin);
+            let origin = to_pose(&(shift(l.parent).inverse() * l.origin));
             let data = if l.joint == NONE {
                 GenericJointBuilder::new(JointAxesMask::LOCKED_FIXED_AXES).local_frame1(origin).build()
             } else {
@@ -156,7 +179,11 @@ impl RapierRobot {
                 Shape::Capsule { radius, half_length } => ColliderBuilder::capsule_z(half_length, radius),
                 Shape::Box { half } => ColliderBuilder::cuboid(half[0], half[1], half[2]),
             };
-            let c = builder.position(to_pose(&g.local)).density(0.0).friction(g.friction[0]).build();
+            let c = builder
+                .position(to_pose(&(shift(g.link).inverse() * g.local)))
+                .density(0.0)
+                .friction(g.friction[0])
+                .build();
             colliders.insert_with_parent(c, link_body[g.link], &mut bodies);
         }
 
@@ -177,6 +204,7 @@ impl RapierRobot {
             link_joint,
             multibody,
             dof: vec![NONE; model.nv],
+            frame_shift,
         };
         // Settle the root type (rapier creates roots as free and fixes them in forward kinematics)
         // before reading DoF indices, then pose at qpos0.
@@ -250,7 +278,8 @@ impl RapierRobot {
                         qpos[a + 5],
                         qpos[a + 6],
                     ));
-                    let pose = Isometry3::from_parts(Translation3::new(qpos[a], qpos[a + 1], qpos[a + 2]), q);
+                    let pose = Isometry3::from_parts(Translation3::new(qpos[a], qpos[a + 1], qpos[a + 2]), q)
+                        * Translation3::from(self.frame_shift[j.link]);
                     self.bodies[self.link_body[j.link]].set_position(to_pose(&pose), false);
                 }
                 JointKind::Hinge | JointKind::Slide => {
@@ -274,9 +303,9 @@ impl RapierRobot {
         }
     }
 
-    /// World pose of `link`'s frame (its rigid body's pose).
+    /// World pose of `link`'s frame (MuJoCo's body frame: its rigid body's pose less the frame shift).
     pub fn link_pose(&self, link: usize) -> Isometry3<f64> {
-        Isometry3::from(*self.bodies[self.link_body[link]].position())
+        Isometry3::from(*self.bodies[self.link_body[link]].position()) * Translation3::from(-self.frame_shift[link])
     }
 
     /// Set the poses from a [`Data`]'s `qpos`.

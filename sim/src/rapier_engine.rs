@@ -19,13 +19,17 @@
 //!   limited joint's own softness from its solref_limit/solimp_limit, and the world's contact
 //!   softness from the candidate pairs' solref/solimp (rapier has one per world).
 //!
-//! Not yet: free roots (Ant, Humanoid) and the derived quantities from rapier's contact forces:
-//! the constructor refuses a model with a free joint.
+//! - a free root (Ant, Humanoid) is the multibody's free root with its rapier frame at the root's
+//!   centre of mass ([`crate::rapier_bridge`]); MuJoCo's free-joint velocity (the body origin's,
+//!   world axes; angular velocity in body axes) is converted to rapier's (centre of mass, world
+//!   axes) and back, and its generalized force is a force at the origin plus a body-axes torque;
+//! - MuJoCo's `cfrc_ext` comes from rapier's contact impulses of the step ([`RapierEngine::contact_forces`]).
 
+use crate::derived::Derived;
 use crate::model::{JointKind, Model};
 use crate::rapier_bridge::RapierRobot;
 use crate::SimError;
-use nalgebra::Vector3;
+use nalgebra::{Isometry3, Quaternion, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
 
 /// Substeps per timestep that bring rapier closest to the model's own integrator on the
@@ -86,6 +90,10 @@ pub struct RapierEngine {
     /// what the caller computes with MuJoCo's models, e.g. the fluid's); kept until changed.
     pub qfrc_applied: Vec<f64>,
     pairs: PairFilter,
+    /// MuJoCo geom of each collider (by the collider handle's index).
+    collider_geom: Vec<usize>,
+    /// Each collider's pose when the step's contacts were found (the step's start), by geom.
+    collider_start: Vec<Isometry3<f64>>,
 }
 
 /// The geom pairs MuJoCo's collision would test ([`Model::pairs`]: contype/conaffinity, the
@@ -115,6 +123,8 @@ impl Clone for RapierEngine {
             force: self.force.clone(),
             qfrc_applied: self.qfrc_applied.clone(),
             pairs: self.pairs.clone(),
+            collider_geom: self.collider_geom.clone(),
+            collider_start: self.collider_start.clone(),
         }
     }
 }
@@ -128,9 +138,9 @@ impl PhysicsHooks for PairFilter {
 impl RapierEngine {
     /// The world of `model` with `substeps` solver substeps per timestep.
     pub fn new(model: &Model, substeps: usize) -> Result<RapierEngine, SimError> {
-        if let Some(j) = model.joints.iter().find(|j| j.kind == JointKind::Free) {
+        if let Some(j) = model.joints.iter().find(|j| j.kind == JointKind::Free && model.links[j.link].parent != 0) {
             return Err(SimError::State(format!(
-                "joint '{}' is a free joint: the rapier engine does not step free roots yet",
+                "joint '{}' is a free joint below another body: the rapier engine steps a free joint only as the root",
                 j.name
             )));
         }
@@ -146,9 +156,17 @@ impl RapierEngine {
             );
             c.set_collision_groups(groups);
             c.set_friction_combine_rule(CoefficientCombineRule::Max);
+            // MuJoCo's contact margin: a pair's margin is the sum of its geoms', and rapier's
+            // skins add likewise; contacts hold the surfaces `margin - gap` apart in both.
+            c.set_contact_skin(g.margin - g.gap);
             c.set_active_hooks(ActiveHooks::FILTER_CONTACT_PAIRS);
         }
         let handles: Vec<ColliderHandle> = robot.colliders.iter().map(|(h, _)| h).collect();
+        let mut collider_geom =
+            vec![usize::MAX; handles.iter().map(|h| h.into_raw_parts().0 as usize + 1).max().unwrap_or(0)];
+        for (g, h) in handles.iter().enumerate() {
+            collider_geom[h.into_raw_parts().0 as usize] = g;
+        }
         let pairs = PairFilter {
             allowed: model
                 .pairs
@@ -167,8 +185,21 @@ impl RapierEngine {
             let s = softness(model, &j.solref_limit, &j.solimp_limit);
             mb.link_mut(id).expect("multibody link").joint.data.softness = s;
         }
-        let mut params =
-            IntegrationParameters { dt: model.opt.timestep, num_solver_iterations: substeps, ..Default::default() };
+        // No stabilization iterations: rapier's default re-solves each substep without the soft
+        // constraints' position bias, so that a limit or contact corrects its violation by a
+        // pseudo-velocity that leaves no real velocity behind. MuJoCo's reference acceleration
+        // -B v - K r is real acceleration (a violated limit flings the joint out at K r / B), and
+        // without the relaxation rapier's soft step is the same spring-damper: on Ant-v4 from rest
+        // with every ankle 0.5 rad past its limit, MuJoCo's ankle leaves at 9.6 rad/s, rapier's at
+        // 0.005 rad/s with the relaxation and 9.9 rad/s without; one-step next_qvel RMS/std on the
+        // committed traces (2026-12-18) went from 0.15 to 0.08 on Hopper-v4, 0.18 to 0.14 on
+        // Walker2d-v4 and 0.32 to 0.25 on Ant-v4.
+        let mut params = IntegrationParameters {
+            dt: model.opt.timestep,
+            num_solver_iterations: substeps,
+            num_internal_stabilization_iterations: 0,
+            ..Default::default()
+        };
         if let Some(s) = contact_softness(model) {
             // The robots touch the world's fixed ground: the static softness is the one in use.
             params.contact_softness = s;
@@ -188,17 +219,40 @@ impl RapierEngine {
             pairs,
             force: vec![0.0; model.nv],
             qfrc_applied: vec![0.0; model.nv],
+            collider_geom,
+            collider_start: vec![Isometry3::identity(); model.geoms.len()],
         })
+    }
+
+    /// The free root's centre-of-mass offset from its origin, world axes, at rotation `rot`.
+    fn root_com_offset(&self, link: usize, rot: &UnitQuaternion<f64>) -> Vector3<f64> {
+        rot * self.robot.frame_shift[link]
     }
 
     /// Set the state from MuJoCo's qpos and qvel.
     pub fn set_state(&mut self, model: &Model, qpos: &[f64], qvel: &[f64]) {
         self.robot.set_qpos(model, qpos);
-        let mi = self.robot.multibody.expect("a robot without free root is one multibody");
+        let mut root = None;
+        for j in model.joints.iter().filter(|j| j.kind == JointKind::Free) {
+            let (a, v) = (j.qpos_adr, j.dof_adr);
+            let rot =
+                UnitQuaternion::from_quaternion(Quaternion::new(qpos[a + 3], qpos[a + 4], qpos[a + 5], qpos[a + 6]));
+            let w_world = rot * Vector3::new(qvel[v + 3], qvel[v + 4], qvel[v + 5]);
+            let v_com =
+                Vector3::new(qvel[v], qvel[v + 1], qvel[v + 2]) + w_world.cross(&self.root_com_offset(j.link, &rot));
+            root = Some((v, v_com, w_world));
+        }
+        let mi = self.robot.multibody.expect("the robot is one multibody");
         let mb = self.robot.multibodies.get_multibody_mut(mi).expect("multibody");
-        let mut v = mb.generalized_velocity_mut();
+        let mut vel = mb.generalized_velocity_mut();
         for (k, &r) in self.robot.dof.iter().enumerate() {
-            v[r] = qvel[k];
+            vel[r] = qvel[k];
+        }
+        if let Some((v, v_com, w_world)) = root {
+            for k in 0..3 {
+                vel[self.robot.dof[v + k]] = v_com[k];
+                vel[self.robot.dof[v + 3 + k]] = w_world[k];
+            }
         }
     }
 
@@ -207,6 +261,10 @@ impl RapierEngine {
         let mb = self.robot.multibody();
         let v = mb.generalized_velocity();
         for j in &model.joints {
+            if j.kind == JointKind::Free {
+                self.free_root_state(j, &v, qpos, qvel);
+                continue;
+            }
             let h = self.robot.link_joint[j.link].expect("hinge/slide link has a multibody joint");
             let (mbj, id) = self.robot.multibodies.get(h).expect("multibody joint");
             let joint = &mbj.link(id).expect("multibody link").joint;
@@ -216,10 +274,40 @@ impl RapierEngine {
         }
     }
 
+    /// MuJoCo's qpos and qvel of the free root `j` from its rapier body and velocities `v`. The
+    /// quaternion keeps the sign of the one in `qpos` (both are the same rotation; MuJoCo's own
+    /// integration never flips it, and observations read its components).
+    fn free_root_state(
+        &self,
+        j: &crate::model::Joint,
+        v: &nalgebra::DVectorView<f64>,
+        qpos: &mut [f64],
+        qvel: &mut [f64],
+    ) {
+        let (a, d) = (j.qpos_adr, j.dof_adr);
+        let pose = self.robot.link_pose(j.link);
+        let mut q = *pose.rotation.quaternion();
+        let prev = Quaternion::new(qpos[a + 3], qpos[a + 4], qpos[a + 5], qpos[a + 6]);
+        if q.dot(&prev) < 0.0 {
+            q = -q;
+        }
+        qpos[a..a + 3].copy_from_slice(pose.translation.vector.as_slice());
+        qpos[a + 3..a + 7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+        let r = |k: usize| v[self.robot.dof[d + k]];
+        let (v_com, w_world) = (Vector3::new(r(0), r(1), r(2)), Vector3::new(r(3), r(4), r(5)));
+        let v_origin = v_com - w_world.cross(&self.root_com_offset(j.link, &pose.rotation));
+        let w_local = pose.rotation.inverse() * w_world;
+        qvel[d..d + 3].copy_from_slice(v_origin.as_slice());
+        qvel[d + 3..d + 6].copy_from_slice(w_local.as_slice());
+    }
+
     /// One timestep with controls `ctrl`.
     pub fn step(&mut self, model: &Model, ctrl: &[f64]) {
         self.generalized_forces(model, ctrl);
         self.apply_forces(model);
+        for (h, c) in self.robot.colliders.iter() {
+            self.collider_start[self.collider_geom[h.into_raw_parts().0 as usize]] = Isometry3::from(*c.position());
+        }
         self.pipeline.step(
             self.gravity,
             &self.params,
@@ -244,7 +332,7 @@ impl RapierEngine {
             let u = if a.ctrllimited { u.clamp(a.ctrlrange[0], a.ctrlrange[1]) } else { u };
             self.force[a.dof] += a.gear * u;
         }
-        for j in model.joints.iter().filter(|j| j.stiffness != 0.0) {
+        for j in model.joints.iter().filter(|j| j.stiffness != 0.0 && j.kind != JointKind::Free) {
             let h = self.robot.link_joint[j.link].expect("hinge/slide link has a multibody joint");
             let (mbj, id) = self.robot.multibodies.get(h).expect("multibody joint");
             let c = if j.kind == JointKind::Hinge { 3 } else { 0 };
@@ -262,6 +350,21 @@ impl RapierEngine {
             bodies[b].reset_torques(false);
         }
         for j in &model.joints {
+            if j.kind == JointKind::Free {
+                // MuJoCo's free-joint force: a force at the body origin (world axes) and a
+                // torque in body axes; the root's parent is the world.
+                let f = &self.force[j.dof_adr..j.dof_adr + 6];
+                if f.iter().any(|&x| x != 0.0) {
+                    let b = &mut bodies[self.robot.link_body[j.link]];
+                    let pose =
+                        Isometry3::from(*b.position()) * nalgebra::Translation3::from(-self.robot.frame_shift[j.link]);
+                    let torque = pose.rotation * Vector3::new(f[3], f[4], f[5]);
+                    let o = pose.translation.vector;
+                    b.add_force_at_point(Vector::new(f[0], f[1], f[2]), Vector::new(o.x, o.y, o.z), false);
+                    b.add_torque(Vector::new(torque.x, torque.y, torque.z), false);
+                }
+                continue;
+            }
             let f = self.force[j.dof_adr];
             if f == 0.0 {
                 continue;
@@ -280,7 +383,52 @@ impl RapierEngine {
                     bodies[child].add_force(axis * f, false);
                     bodies[parent].add_force_at_point(-axis * f, com, false);
                 }
-                JointKind::Free => unreachable!("refused in new"),
+                JointKind::Free => unreachable!("handled above"),
+            }
+        }
+    }
+
+    /// MuJoCo's `cfrc_ext` (torque about the root's subtree centre of mass, then force, world
+    /// axes) of the contacts of the last step, from rapier's total contact impulses over the step
+    /// divided by the timestep, at the midpoint of each contact's two points where they were
+    /// found (the step's start, where `d`'s poses and `out.subtree_com` also are). Call after
+    /// [`crate::derived::subtree_com`].
+    pub fn contact_forces(&self, model: &Model, out: &mut Derived) {
+        for f in out.cfrc_ext.iter_mut() {
+            *f = [0.0; 6];
+        }
+        let dt = model.opt.timestep;
+        for pair in self.narrow_phase.contact_pairs() {
+            let g1 = self.collider_geom[pair.collider1.into_raw_parts().0 as usize];
+            let g2 = self.collider_geom[pair.collider2.into_raw_parts().0 as usize];
+            for m in pair.solver_manifolds() {
+                // rapier's impulses act on collider 1 along -normal and its friction basis.
+                let dir: Vector = -m.data.normal;
+                let t1 = rapier3d_f64::utils::OrthonormalBasis::orthonormal_vector(dir);
+                let t2 = dir.cross(t1);
+                for p in &m.points {
+                    let imp = dir * p.data.impulse + t1 * p.data.tangent_impulse.x + t2 * p.data.tangent_impulse.y;
+                    if imp == Vector::ZERO {
+                        continue;
+                    }
+                    let on1 = Vector3::new(imp.x, imp.y, imp.z) / dt;
+                    let (l1, l2) = (p.local_p1, p.local_p2);
+                    let w1 = self.collider_start[g1] * nalgebra::Point3::new(l1.x, l1.y, l1.z);
+                    let w2 = self.collider_start[g2] * nalgebra::Point3::new(l2.x, l2.y, l2.z);
+                    let pos = nalgebra::center(&w1, &w2).coords;
+                    for (g, f) in [(g1, on1), (g2, -on1)] {
+                        let b = model.geoms[g].body;
+                        if b == 0 {
+                            continue;
+                        }
+                        let t = (pos - out.subtree_com[model.bodies[b].root]).cross(&f);
+                        let e = &mut out.cfrc_ext[b];
+                        for k in 0..3 {
+                            e[k] += t[k];
+                            e[3 + k] += f[k];
+                        }
+                    }
+                }
             }
         }
     }
@@ -297,6 +445,118 @@ mod tests {
         let mut m = Model::from_urdf_str(urdf, side, "assets/urdf/hopper.urdf").expect("hopper compiles");
         m.opt.timestep = timestep;
         m
+    }
+
+    fn robot(name: &str) -> Model {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/urdf/");
+        let urdf = std::fs::read_to_string(format!("{dir}{name}.urdf")).expect("urdf");
+        let side = std::fs::read_to_string(format!("{dir}{name}.toml")).expect("sidecar");
+        Model::from_urdf_str(&urdf, &side, name).expect("robot compiles")
+    }
+
+    /// A state of `m` high in the air, every joint inside its range, the root turned and every
+    /// dof moving (a deterministic spread of values).
+    fn airborne_state(m: &Model) -> (Vec<f64>, Vec<f64>) {
+        let mut qpos = m.qpos0.clone();
+        let q = UnitQuaternion::from_euler_angles(0.3, 0.7, 0.2);
+        qpos[2] += 5.0;
+        qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+        for j in m.joints.iter().filter(|j| j.kind != JointKind::Free) {
+            let mid = if j.limited { 0.5 * (j.range[0] + j.range[1]) } else { 0.0 };
+            let half = if j.limited { 0.3 * (j.range[1] - j.range[0]) } else { 0.1 };
+            qpos[j.qpos_adr] = mid + half * (j.qpos_adr as f64).sin();
+        }
+        let qvel = (0..m.nv).map(|k| 0.5 * (1.7 * k as f64).cos()).collect();
+        (qpos, qvel)
+    }
+
+    fn engine(m: &Model) -> RapierEngine {
+        RapierEngine::new(m, default_substeps(m)).expect("rapier engine")
+    }
+
+    /// MuJoCo's free-joint state (origin velocity in world axes, angular velocity in body axes)
+    /// survives the conversion to rapier's (centre of mass, world axes) and back.
+    #[test]
+    fn free_root_state_round_trips() {
+        for name in ["ant", "humanoid"] {
+            let m = robot(name);
+            let (qpos, qvel) = airborne_state(&m);
+            let mut r = engine(&m);
+            r.set_state(&m, &qpos, &qvel);
+            let (mut q, mut v) = (qpos.clone(), qvel.clone());
+            q.iter_mut().chain(v.iter_mut()).for_each(|x| *x = 0.0);
+            q[3] = 1.0;
+            r.state(&m, &mut q, &mut v);
+            let err = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            assert!(
+                err(&q, &qpos) < 1e-12 && err(&v, &qvel) < 1e-12,
+                "{name}: {:e} {:e}",
+                err(&q, &qpos),
+                err(&v, &qvel)
+            );
+        }
+    }
+
+    /// In free flight without gravity the whole robot's centre of mass moves on a straight line
+    /// at constant speed, however its links spin (up to the integrator's error). Humanoid's torso
+    /// has its centre of mass off its frame: with rapier's free root at the frame instead of the
+    /// centre of mass, the centre of mass wanders off its line (measured 2026-12-18 over 0.3 s:
+    /// 3.6e-3 m with the root at its frame, 1.4e-5 m at its centre of mass).
+    #[test]
+    fn free_flight_keeps_the_centre_of_mass_on_a_line() {
+        let mut m = robot("humanoid");
+        m.opt.gravity = Vector3::zeros();
+        let (qpos, qvel) = airborne_state(&m);
+        let mut r = engine(&m);
+        r.set_state(&m, &qpos, &qvel);
+        let mut d = crate::Data::new(&m);
+        let mut der = Derived::new(&m);
+        let mut com = |d: &mut crate::Data, q: &[f64]| {
+            d.qpos.copy_from_slice(q);
+            crate::kinematics::positions(&m, d);
+            crate::derived::subtree_com(&m, d, &mut der);
+            der.subtree_com[1]
+        };
+        let (mut q, mut v) = (qpos.clone(), qvel.clone());
+        let c0 = com(&mut d, &qpos);
+        r.step(&m, &vec![0.0; m.nu()]);
+        r.state(&m, &mut q, &mut v);
+        let c1 = com(&mut d, &q);
+        let velocity = (c1 - c0) / m.opt.timestep;
+        let mut worst: f64 = 0.0;
+        for n in 2..=100 {
+            r.step(&m, &vec![0.0; m.nu()]);
+            r.state(&m, &mut q, &mut v);
+            let predicted = c0 + velocity * (n as f64 * m.opt.timestep);
+            worst = worst.max((com(&mut d, &q) - predicted).norm());
+        }
+        assert!(worst < 1e-4, "centre of mass off its line by {worst:e} m");
+    }
+
+    /// At rest on the floor, the contact forces [`RapierEngine::contact_forces`] reads from rapier's
+    /// impulses carry the robot's weight.
+    #[test]
+    fn contact_forces_carry_the_weight_at_rest() {
+        let m = robot("ant");
+        let mut r = engine(&m);
+        let mut qpos = m.qpos0.clone();
+        qpos[2] = 0.6;
+        r.set_state(&m, &qpos, &vec![0.0; m.nv]);
+        let mut d = crate::Data::new(&m);
+        for _ in 0..300 {
+            r.step(&m, &vec![0.0; m.nu()]);
+        }
+        r.state(&m, &mut d.qpos, &mut d.qvel);
+        crate::kinematics::positions(&m, &mut d);
+        let mut der = Derived::new(&m);
+        crate::derived::subtree_com(&m, &d, &mut der);
+        r.contact_forces(&m, &mut der);
+        let weight = m.links.iter().map(|l| l.mass).sum::<f64>() * -m.opt.gravity.z;
+        let f: Vector3<f64> = der.cfrc_ext.iter().map(|f| Vector3::new(f[3], f[4], f[5])).sum();
+        let (fz, fxy) = (f.z, f.x.hypot(f.y));
+        assert!((fz - weight).abs() < 1e-2 * weight && fxy < 1e-2 * weight, "fz {fz} fxy {fxy} weight {weight}");
+        // The feet (the ankles' bodies) carry it, not the torso.
+        assert!(der.cfrc_ext[1].iter().all(|&x| x == 0.0), "{:?}", der.cfrc_ext[1]);
     }
 
     #[test]

@@ -64,8 +64,9 @@ fn check_mass_properties(m: &Model, r: &RapierRobot) {
         if l.mass > 0.0 {
             let rb = &r.bodies[r.link_body[n]];
             assert!((rb.mass() - l.mass).abs() < 1e-12 * l.mass, "link {} mass {} vs {}", l.name, rb.mass(), l.mass);
+            // The com in the rapier body's frame, which a free root has at its com.
             let c = rb.mass_properties().local_mprops.local_com;
-            assert!((Vector3::new(c.x, c.y, c.z) - l.com).amax() < 1e-12, "link {} com", l.name);
+            assert!((Vector3::new(c.x, c.y, c.z) + r.frame_shift[n] - l.com).amax() < 1e-12, "link {} com", l.name);
             // Principal moments and frame reassemble the link's inertia (about the com, link axes).
             let i = rb.mass_properties().local_mprops.reconstruct_inertia_matrix();
             let i = nalgebra::Matrix3::from_fn(|a, b| i.col(b)[a]);
