@@ -559,6 +559,34 @@ mod tests {
         assert!(der.cfrc_ext[1].iter().all(|&x| x == 0.0), "{:?}", der.cfrc_ext[1]);
     }
 
+    /// A violated joint limit pushes the joint out with real velocity, as MuJoCo's reference
+    /// acceleration -B v - K r does (K r / B = 26 r /s for solref (0.02, 1)), not with a
+    /// position-only correction: Ant in the air from rest with every ankle at 0, 0.52 rad below
+    /// its limit. Measured 2026-12-18 after 3 timesteps: rapier 9.8 rad/s without the
+    /// stabilization pass, under 0.01 rad/s with it; the MuJoCo engine 9.6 (printed alongside).
+    #[test]
+    fn violated_limits_push_with_real_velocity() {
+        let mut m = robot("ant");
+        m.opt.gravity = Vector3::zeros();
+        let mut qpos = m.qpos0.clone();
+        qpos[2] += 5.0;
+        let j = m.joints.iter().find(|j| j.name == "ankle_1").expect("ankle_1");
+        assert!(qpos[j.qpos_adr] < j.range[0] - 0.5);
+        let mut r = engine(&m);
+        r.set_state(&m, &qpos, &vec![0.0; m.nv]);
+        let mut d = crate::Data::new(&m);
+        crate::set_state(&m, &mut d, &qpos, &vec![0.0; m.nv]).expect("state");
+        let (mut q, mut v) = (qpos.clone(), vec![0.0; m.nv]);
+        for _ in 0..3 {
+            r.step(&m, &vec![0.0; m.nu()]);
+            crate::step(&m, &mut d);
+        }
+        r.state(&m, &mut q, &mut v);
+        let (ours, mujoco) = (v[j.dof_adr], d.qvel[j.dof_adr]);
+        eprintln!("ankle_1 after 3 timesteps: rapier {ours:.3} rad/s, MuJoCo engine {mujoco:.3} rad/s");
+        assert!(ours > 5.0, "rapier's ankle leaves its violated limit at {ours} rad/s");
+    }
+
     #[test]
     fn softness_is_mujocos_spring_damper() {
         let m = model(0.002);
