@@ -190,8 +190,9 @@ impl RapierEngine {
         // pseudo-velocity that leaves no real velocity behind. MuJoCo's reference acceleration
         // -B v - K r is real acceleration (a violated limit flings the joint out at K r / B), and
         // without the relaxation rapier's soft step is the same spring-damper: on Ant-v4 from rest
-        // with every ankle 0.5 rad past its limit, MuJoCo's ankle leaves at 9.6 rad/s, rapier's at
-        // 0.005 rad/s with the relaxation and 9.9 rad/s without; one-step next_qvel RMS/std on the
+        // with every ankle 0.52 rad past its limit, after 3 timesteps MuJoCo's ankle moves at 9.6
+        // rad/s, rapier's at under 0.01 rad/s with the relaxation and 9.8 without (the test
+        // `violated_limits_push_with_real_velocity`); one-step next_qvel RMS/std on the
         // committed traces (2026-12-18) went from 0.15 to 0.08 on Hopper-v4, 0.18 to 0.14 on
         // Walker2d-v4 and 0.32 to 0.25 on Ant-v4.
         let mut params = IntegrationParameters {
