@@ -45,6 +45,7 @@ impl Run {
             Some(otr) => otr_label(otr),
             None => algo,
         };
+        let label = physics_label(label, &cfg);
         let csv_path = dir.join("metrics.csv");
         let csv = std::fs::read_to_string(&csv_path).with_context(|| format!("cannot read {}", csv_path.display()))?;
         let mut lines = csv.lines();
@@ -71,6 +72,15 @@ impl Run {
             bail!("{}: no rows", csv_path.display());
         }
         Ok(run)
+    }
+}
+
+/// The label of a run on another engine than the default, e.g. "td3 on rapier": runs on two
+/// physics are two curves, never one.
+fn physics_label(label: String, cfg: &toml::Value) -> String {
+    match cfg.get("env_kwargs").and_then(|k| k.get("physics")).and_then(|p| p.as_str()) {
+        Some(p) if p != sim::Physics::default().name() => format!("{label} on {p}"),
+        _ => label,
     }
 }
 
@@ -377,6 +387,15 @@ mod tests {
         // Before the variants: the paper's reading, with the keys the run set otherwise.
         let old: toml::Value = toml::from_str("n_action_samples = 50\nlog_std = \"fixed\"").unwrap();
         assert_eq!(otr_label(&old), "otr [log_std=\"fixed\"]");
+    }
+
+    /// A run on rapier is its own curve; the default physics, named or not, is not marked.
+    #[test]
+    fn runs_on_another_physics_are_labelled() {
+        let cfg = |k: &str| -> toml::Value { toml::from_str(k).unwrap() };
+        assert_eq!(physics_label("td3".into(), &cfg("[env_kwargs]\nphysics = \"rapier\"")), "td3 on rapier");
+        assert_eq!(physics_label("td3".into(), &cfg("[env_kwargs]\nphysics = \"mujoco\"")), "td3");
+        assert_eq!(physics_label("otr [tr]".into(), &cfg("[env_kwargs]")), "otr [tr]");
     }
 
     #[test]
