@@ -93,7 +93,7 @@ impl Engine {
             Engine::Mujoco => derived::external_forces(m, d, out),
             Engine::Rapier(r) => {
                 derived::subtree_com(m, d, out);
-                r.contact_forces(m, out);
+                r.contact_forces(m, d, out);
             }
         }
     }

@@ -29,7 +29,7 @@ use crate::derived::Derived;
 use crate::model::{JointKind, Model};
 use crate::rapier_bridge::RapierRobot;
 use crate::SimError;
-use nalgebra::{Isometry3, Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::*;
 
 /// Substeps per timestep that bring rapier closest to the model's own integrator on the
@@ -92,8 +92,6 @@ pub struct RapierEngine {
     pairs: PairFilter,
     /// MuJoCo geom of each collider (by the collider handle's index).
     collider_geom: Vec<usize>,
-    /// Each collider's pose when the step's contacts were found (the step's start), by geom.
-    collider_start: Vec<Isometry3<f64>>,
 }
 
 /// The geom pairs MuJoCo's collision would test ([`Model::pairs`]: contype/conaffinity, the
@@ -124,7 +122,6 @@ impl Clone for RapierEngine {
             qfrc_applied: self.qfrc_applied.clone(),
             pairs: self.pairs.clone(),
             collider_geom: self.collider_geom.clone(),
-            collider_start: self.collider_start.clone(),
         }
     }
 }
@@ -221,7 +218,6 @@ impl RapierEngine {
             force: vec![0.0; model.nv],
             qfrc_applied: vec![0.0; model.nv],
             collider_geom,
-            collider_start: vec![Isometry3::identity(); model.geoms.len()],
         })
     }
 
@@ -306,9 +302,6 @@ impl RapierEngine {
     pub fn step(&mut self, model: &Model, ctrl: &[f64]) {
         self.generalized_forces(model, ctrl);
         self.apply_forces(model);
-        for (h, c) in self.robot.colliders.iter() {
-            self.collider_start[self.collider_geom[h.into_raw_parts().0 as usize]] = Isometry3::from(*c.position());
-        }
         self.pipeline.step(
             self.gravity,
             &self.params,
@@ -345,10 +338,9 @@ impl RapierEngine {
     /// The dofs' generalized forces as wrench pairs on the bodies (reset every step: rapier's user
     /// forces persist).
     fn apply_forces(&mut self, model: &Model) {
-        let bodies = &mut self.robot.bodies;
         for &b in &self.robot.link_body {
-            bodies[b].reset_forces(false);
-            bodies[b].reset_torques(false);
+            self.robot.bodies[b].reset_forces(false);
+            self.robot.bodies[b].reset_torques(false);
         }
         for j in &model.joints {
             if j.kind == JointKind::Free {
@@ -356,9 +348,8 @@ impl RapierEngine {
                 // torque in body axes; the root's parent is the world.
                 let f = &self.force[j.dof_adr..j.dof_adr + 6];
                 if f.iter().any(|&x| x != 0.0) {
-                    let b = &mut bodies[self.robot.link_body[j.link]];
-                    let pose =
-                        Isometry3::from(*b.position()) * nalgebra::Translation3::from(-self.robot.frame_shift[j.link]);
+                    let pose = self.robot.link_pose(j.link);
+                    let b = &mut self.robot.bodies[self.robot.link_body[j.link]];
                     let torque = pose.rotation * Vector3::new(f[3], f[4], f[5]);
                     let o = pose.translation.vector;
                     b.add_force_at_point(Vector::new(f[0], f[1], f[2]), Vector::new(o.x, o.y, o.z), false);
@@ -371,18 +362,18 @@ impl RapierEngine {
                 continue;
             }
             let (child, parent) = (self.robot.link_body[j.link], self.robot.link_body[model.links[j.link].parent]);
-            let rot = bodies[child].position().rotation;
+            let rot = self.robot.bodies[child].position().rotation;
             let a: Vector3<f64> = j.axis;
             let axis = rot * Vector::new(a.x, a.y, a.z);
             match j.kind {
                 JointKind::Hinge => {
-                    bodies[child].add_torque(axis * f, false);
-                    bodies[parent].add_torque(-axis * f, false);
+                    self.robot.bodies[child].add_torque(axis * f, false);
+                    self.robot.bodies[parent].add_torque(-axis * f, false);
                 }
                 JointKind::Slide => {
-                    let com = bodies[child].center_of_mass();
-                    bodies[child].add_force(axis * f, false);
-                    bodies[parent].add_force_at_point(-axis * f, com, false);
+                    let com = self.robot.bodies[child].center_of_mass();
+                    self.robot.bodies[child].add_force(axis * f, false);
+                    self.robot.bodies[parent].add_force_at_point(-axis * f, com, false);
                 }
                 JointKind::Free => unreachable!("handled above"),
             }
@@ -392,9 +383,10 @@ impl RapierEngine {
     /// MuJoCo's `cfrc_ext` (torque about the root's subtree centre of mass, then force, world
     /// axes) of the contacts of the last step, from rapier's total contact impulses over the step
     /// divided by the timestep, at the midpoint of each contact's two points where they were
-    /// found (the step's start, where `d`'s poses and `out.subtree_com` also are). Call after
+    /// found: the last timestep's start, whose geom poses `d` holds (a collider's frame is its
+    /// geom's) and about which `out.subtree_com` is taken. Call after
     /// [`crate::derived::subtree_com`].
-    pub fn contact_forces(&self, model: &Model, out: &mut Derived) {
+    pub fn contact_forces(&self, model: &Model, d: &crate::Data, out: &mut Derived) {
         for f in out.cfrc_ext.iter_mut() {
             *f = [0.0; 6];
         }
@@ -414,9 +406,9 @@ impl RapierEngine {
                     }
                     let on1 = Vector3::new(imp.x, imp.y, imp.z) / dt;
                     let (l1, l2) = (p.local_p1, p.local_p2);
-                    let w1 = self.collider_start[g1] * nalgebra::Point3::new(l1.x, l1.y, l1.z);
-                    let w2 = self.collider_start[g2] * nalgebra::Point3::new(l2.x, l2.y, l2.z);
-                    let pos = nalgebra::center(&w1, &w2).coords;
+                    let w1 = d.geom_xpos[g1] + d.geom_xmat[g1] * Vector3::new(l1.x, l1.y, l1.z);
+                    let w2 = d.geom_xpos[g2] + d.geom_xmat[g2] * Vector3::new(l2.x, l2.y, l2.z);
+                    let pos = 0.5 * (w1 + w2);
                     for (g, f) in [(g1, on1), (g2, -on1)] {
                         let b = model.geoms[g].body;
                         if b == 0 {
@@ -551,7 +543,7 @@ mod tests {
         crate::kinematics::positions(&m, &mut d);
         let mut der = Derived::new(&m);
         crate::derived::subtree_com(&m, &d, &mut der);
-        r.contact_forces(&m, &mut der);
+        r.contact_forces(&m, &d, &mut der);
         let weight = m.links.iter().map(|l| l.mass).sum::<f64>() * -m.opt.gravity.z;
         let f: Vector3<f64> = der.cfrc_ext.iter().map(|f| Vector3::new(f[3], f[4], f[5])).sum();
         let (fz, fxy) = (f.z, f.x.hypot(f.y));
