@@ -95,7 +95,7 @@ impl<'a> Kwargs<'a> {
     }
     /// The engine that steps the env, which every env takes: `physics` ("mujoco", the default, or
     /// "rapier") and, with rapier, `rapier_substeps` (solver substeps per timestep; default by
-    /// the model's integrator, `sim::rapier_engine::default_substeps`).
+    /// the model's integrator, `sim::rapier::default_substeps`).
     pub fn engine_options(&mut self) -> Result<sim::EngineOptions, EnvError> {
         let physics = match self.string("physics")? {
             None => sim::Physics::Mujoco,

@@ -67,7 +67,7 @@ pub(crate) fn compile(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Res
         dof_invweight0: vec![0.0; nv],
         qpos0: b.qpos0,
     };
-    model.pairs = crate::collision::candidate_pairs(&model);
+    model.pairs = crate::mujoco::collision::candidate_pairs(&model);
     crate::setconst::set_invweights(&mut model);
     Ok(model)
 }
@@ -494,6 +494,6 @@ fn geom_from_spec(s: &GeomSpec, link: usize, body: usize, shape: Shape, local: I
         priority: s.priority,
         contype: s.contype,
         conaffinity: s.conaffinity,
-        rbound: crate::collision::bound_radius(&shape),
+        rbound: crate::mujoco::collision::bound_radius(&shape),
     }
 }

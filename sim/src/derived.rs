@@ -1,6 +1,6 @@
 //! MuJoCo's com-based derived quantities, per MuJoCo body, for observations and rewards:
 //! `subtree_com`, `cinert`, `cvel` (mj_comPos / mj_comVel) and `cfrc_ext` of contacts
-//! (mj_rnePostConstraint). All are about c = subtree_com[body_rootid] in world axes, computed from
+//! (mj_rnePostConstraint). All are about c = subtree_com\[body_rootid\] in world axes, computed from
 //! what `Data` holds: after an RK4 step that is the last Runge-Kutta stage, as in MuJoCo.
 
 use crate::data::Data;

@@ -5,8 +5,9 @@
 use crate::data::Data;
 use crate::derived::{self, Derived};
 use crate::model::Model;
-use crate::rapier_engine::{default_substeps, RapierEngine};
-use crate::{dynamics, fluid, kinematics, SimError};
+use crate::mujoco::{dynamics, fluid};
+use crate::rapier::{default_substeps, RapierEngine};
+use crate::{kinematics, SimError};
 
 /// Which engine steps a simulation (the env keyword parameter `physics`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

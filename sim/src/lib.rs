@@ -9,38 +9,31 @@
 //! joint limits and soft pyramidal-cone contacts solved as MuJoCo's convex problem, and Euler or
 //! RK4 integration as mj_step does them.
 //!
-//! Each robot is also built as one rapier3d multibody ([`rapier_bridge`]), which is the
-//! reduced-coordinate articulated model used for its kinematics cross-check and for tools that
-//! want rapier's scene (colliders, rigid bodies); [`rapier_engine`] steps that multibody on
-//! rapier's own pipeline (the second engine, so far for robots without a free root).
+//! Two engines step the same [`Model`] and [`Data`] ([`engine`] is the seam a task sees): the
+//! MuJoCo engine ([`mujoco`], the default, one pipeline stage per file) and the rapier engine
+//! ([`rapier`]: each robot built as one rapier3d multibody, stepped by rapier's own pipeline).
+//! Shared by both: the compiler ([`compile`], [`sidecar`], [`setconst`]) into [`model`],
+//! the state ([`data`]), forward kinematics ([`kinematics`]) and the derived quantities the
+//! tasks read ([`derived`]).
 
-pub mod collision;
 pub mod compile;
-pub mod constraint;
 pub mod data;
 pub mod derived;
-pub mod dynamics;
 pub mod engine;
-pub mod fluid;
-pub mod forward;
-pub mod integrate;
 pub mod kinematics;
 pub mod model;
-pub mod rapier_bridge;
-pub mod rapier_engine;
+pub mod mujoco;
+pub mod rapier;
 pub mod setconst;
 pub mod sidecar;
-pub mod solver;
 pub mod spatial;
 
 pub use data::Data;
 pub use engine::{Engine, EngineOptions, Physics};
-pub use forward::forward;
-pub use integrate::step;
 pub use model::Model;
-/// The rapier3d crate the bridge and the rapier engine are built on (its types appear in their
-/// public fields).
-pub use rapier3d_f64 as rapier;
+pub use mujoco::{forward, step};
+/// The rapier3d crate the rapier engine is built on (its types appear in its public fields).
+pub use rapier3d_f64 as rapier3d;
 
 /// Errors of model loading and state handling.
 #[derive(Debug, thiserror::Error)]

@@ -3,9 +3,9 @@
 //! the constraint regulariser.
 
 use crate::data::Data;
-use crate::dynamics::{cholesky, cholesky_solve, mass_matrix};
 use crate::kinematics::{add_point_jacobian, add_rot_jacobian, positions};
 use crate::model::{JointKind, Model};
+use crate::mujoco::dynamics::{cholesky, cholesky_solve, mass_matrix};
 
 /// Fill `m.dof_invweight0` and each body's `invweight0` at qpos0.
 pub fn set_invweights(m: &mut Model) {

@@ -1,10 +1,10 @@
 //! Cross-check of our forward kinematics ([`sim::kinematics::positions`]) against rapier's
-//! multibody forward kinematics of the same robot ([`sim::rapier_bridge::RapierRobot`]).
+//! multibody forward kinematics of the same robot ([`sim::rapier::RapierRobot`]).
 
 use nalgebra::Vector3;
 use sim::kinematics::positions;
 use sim::model::{JointKind, NONE};
-use sim::rapier_bridge::RapierRobot;
+use sim::rapier::RapierRobot;
 use sim::{Data, Model};
 
 fn hopper() -> Model {

@@ -624,7 +624,7 @@ mod tests {
             let pi_grad: Vec<f64> = l.policy.net.grads().iter().map(|&g| g as f64 * scale).collect();
             let std_grad = l.policy.log_std_grad[0] as f64 * scale;
             let h = 3e-3f32;
-            let mut fd = |l: &mut TrustPcl, get: &dyn Fn(&mut TrustPcl) -> &mut f32| {
+            let fd = |l: &mut TrustPcl, get: &dyn Fn(&mut TrustPcl) -> &mut f32| {
                 let x0 = *get(l);
                 *get(l) = x0 + h;
                 let up = half_sq_error(l, &b);

@@ -1,6 +1,6 @@
 //! MuJoCo's soft constraints (engine_core_constraint.c): joint-limit and contact rows
 //! (pyramidal friction cones), their impedance, regulariser and reference acceleration
-//! (mj_makeImpedance). [`crate::solver`] finds the constrained acceleration from them.
+//! (mj_makeImpedance). [`crate::mujoco::solver`] finds the constrained acceleration from them.
 
 use crate::data::{Data, RowKind};
 use crate::kinematics::add_point_jacobian;

@@ -3,9 +3,9 @@
 //! After an RK4 step the derived quantities in `Data` are those of the last stage, as in MuJoCo.
 
 use crate::data::Data;
-use crate::dynamics::{factor_tree, solve_tree};
-use crate::forward::forward;
 use crate::model::{Integrator, JointKind, Model};
+use crate::mujoco::dynamics::{factor_tree, solve_tree};
+use crate::mujoco::forward::forward;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// qpos <- qpos0 integrated with velocity `v` for time `h` (quaternions by the body-frame angular velocity).

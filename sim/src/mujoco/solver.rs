@@ -1,13 +1,13 @@
 //! The constrained acceleration (engine_solver.c) as the minimiser of MuJoCo's convex primal
 //! problem
 //!   min_x 1/2 (x - a0)' M (x - a0) + sum_i s_i(J_i x - aref_i),  s_i(r) = 1/2 D_i min(r, 0)^2,
-//! over the rows [`crate::constraint`] built, solved with Newton steps and an exact line search.
+//! over the rows [`crate::mujoco::constraint`] built, solved with Newton steps and an exact line search.
 //! The problem is strictly convex, so its minimiser does not depend on the solver: this is the
 //! acceleration MuJoCo's Newton solver converges to.
 
 use crate::data::Data;
-use crate::dynamics::{cholesky, cholesky_solve, solve_tree};
 use crate::model::Model;
+use crate::mujoco::dynamics::{cholesky, cholesky_solve, solve_tree};
 
 /// Solve for `d.qacc` given `d.qacc_smooth`, the factored mass matrix (`d.qld`) and the rows.
 ///

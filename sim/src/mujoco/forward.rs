@@ -1,8 +1,9 @@
 //! One forward pass (MuJoCo's mj_forward): kinematics, smooth dynamics, collision, constraint
 //! rows and the constrained acceleration.
 
+use super::{collision, constraint, dynamics, fluid, solver};
 use crate::data::Data;
-use crate::{collision, constraint, dynamics, fluid, kinematics, model::Model, solver};
+use crate::{kinematics, model::Model};
 
 /// Everything derived from (qpos, qvel, ctrl): poses, M, forces, contacts, qacc.
 pub fn forward(m: &Model, d: &mut Data) {

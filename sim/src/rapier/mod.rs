@@ -1,0 +1,239 @@
+//! The rapier engine: the robot as one rapier3d multibody ([`bridge`]) advanced by rapier's
+//! `PhysicsPipeline::step` (its substepped multibody solver, parry3d's contacts and rapier's
+//! contact solver), with MuJoCo's state convention in and out.
+//!
+//! What MuJoCo's model says is mapped as follows:
+//! - a gear motor is the exact generalized force gear * clamp(ctrl) on its dof, applied as a
+//!   wrench pair on the joint's child and parent bodies (hinge: +-tau a; slide: +-f a with the
+//!   parent's force at the child's centre of mass, so that no moment leaks into ancestor dofs);
+//! - joint springs (HalfCheetah) likewise, -k (q - q_spring); damping and armature are the
+//!   multibody's own per-dof vectors (set by the bridge);
+//! - colliders filter as contype/conaffinity (rapier's `Or` interaction groups are that rule) and
+//!   only MuJoCo's candidate geom pairs may touch (a contact-pair hook); friction pairs combine
+//!   by the maximum as MuJoCo's do;
+//! - further generalized forces (`qfrc_applied`: MuJoCo's own, and Swimmer's fluid forces that
+//!   [`crate::engine::Engine`] computes with MuJoCo's model) likewise;
+//! - gravity and the timestep are the model's; `substeps` splits the timestep;
+//! - MuJoCo's soft joint limits and contacts as rapier's soft constraints ([`softness()`]): a
+//!   limited joint's own softness from its solref_limit/solimp_limit, and the world's contact
+//!   softness from the candidate pairs' solref/solimp (rapier has one per world);
+//! - a free root (Ant, Humanoid) is the multibody's free root with its rapier frame at the root's
+//!   centre of mass ([`bridge`]); MuJoCo's free-joint velocity (the body origin's,
+//!   world axes; angular velocity in body axes) is converted to rapier's (centre of mass, world
+//!   axes) and back, and its generalized force is a force at the origin plus a body-axes torque;
+//! - MuJoCo's `cfrc_ext` comes from rapier's contact impulses of the step ([`RapierEngine::contact_forces`]).
+//!
+//! One concern per file: [`bridge`] builds the multibody and its colliders, `softness` maps
+//! solref/solimp, `state` converts MuJoCo's qpos/qvel to rapier's and back, `step` applies the
+//! generalized forces and runs the pipeline, `contacts` reads `cfrc_ext` from the impulses.
+
+use crate::model::{JointKind, Model};
+use crate::SimError;
+use rapier3d_f64::prelude::*;
+
+pub mod bridge;
+mod contacts;
+mod softness;
+mod state;
+mod step;
+
+pub use bridge::RapierRobot;
+use softness::contact_softness;
+pub use softness::softness;
+
+/// Substeps per timestep that bring rapier closest to the model's own integrator on the
+/// committed traces (`cargo test --release --test rapier_engine -- --nocapture`, 2026-12-18):
+/// MuJoCo's Euler with implicit damping is one implicit step, which one rapier substep (its
+/// damping implicit too) reproduces, and more substeps move towards the continuous solution and
+/// away from it (HalfCheetah-v4, one passive timestep: 1e-4 rad/s at 1 substep, 6e-2 at 32);
+/// RK4 is near the continuous solution, which more substeps approach (Hopper-v4's constraint-free
+/// lines: 8e-4 at 1, 2e-4 at 4, 5e-5 at 16, 2.5e-5 at 32).
+pub fn default_substeps(model: &Model) -> usize {
+    match model.opt.integrator {
+        crate::model::Integrator::Euler => 1,
+        crate::model::Integrator::Rk4 => 16,
+    }
+}
+
+/// One robot in its own rapier world.
+pub struct RapierEngine {
+    pub robot: RapierRobot,
+    pub params: IntegrationParameters,
+    pipeline: PhysicsPipeline,
+    islands: IslandManager,
+    broad_phase: BroadPhaseBvh,
+    narrow_phase: NarrowPhase,
+    ccd: CCDSolver,
+    soft_bodies: SoftBodySet,
+    gravity: Vector,
+    /// Generalized force on each MuJoCo dof of the current step (actuators and springs).
+    force: Vec<f64>,
+    /// Further generalized forces on the dofs for the next step (MuJoCo's `qfrc_applied`, and
+    /// what the caller computes with MuJoCo's models, e.g. the fluid's); kept until changed.
+    pub qfrc_applied: Vec<f64>,
+    pairs: PairFilter,
+    /// MuJoCo geom of each collider (by the collider handle's index).
+    collider_geom: Vec<usize>,
+}
+
+/// The geom pairs MuJoCo's collision would test ([`Model::pairs`]: contype/conaffinity, the
+/// parent-child and same-body exclusions), as the only pairs rapier may bring into contact.
+/// Without it rapier collides links MuJoCo never does: bodies joined through frame-only links
+/// are not parent and child to rapier, and on Hopper-v4 such contacts moved a passive step by
+/// 4e-2 rad/s where MuJoCo had no constraint at all.
+#[derive(Clone)]
+struct PairFilter {
+    allowed: std::collections::HashSet<(ColliderHandle, ColliderHandle)>,
+}
+
+/// A copy of the world and its state; rapier's pipeline holds only per-step workspace, so the
+/// copy gets a fresh one.
+impl Clone for RapierEngine {
+    fn clone(&self) -> Self {
+        RapierEngine {
+            robot: self.robot.clone(),
+            params: self.params,
+            pipeline: PhysicsPipeline::new(),
+            islands: self.islands.clone(),
+            broad_phase: self.broad_phase.clone(),
+            narrow_phase: self.narrow_phase.clone(),
+            ccd: self.ccd.clone(),
+            soft_bodies: self.soft_bodies.clone(),
+            gravity: self.gravity,
+            force: self.force.clone(),
+            qfrc_applied: self.qfrc_applied.clone(),
+            pairs: self.pairs.clone(),
+            collider_geom: self.collider_geom.clone(),
+        }
+    }
+}
+
+impl PhysicsHooks for PairFilter {
+    fn filter_contact_pair(&self, ctx: &PairFilterContext) -> Option<SolverFlags> {
+        self.allowed.contains(&(ctx.collider1, ctx.collider2)).then_some(SolverFlags::COMPUTE_RIGID_IMPULSES)
+    }
+}
+
+impl RapierEngine {
+    /// The world of `model` with `substeps` solver substeps per timestep.
+    pub fn new(model: &Model, substeps: usize) -> Result<RapierEngine, SimError> {
+        if let Some(j) = model.joints.iter().find(|j| j.kind == JointKind::Free && model.links[j.link].parent != 0) {
+            return Err(SimError::State(format!(
+                "joint '{}' is a free joint below another body: the rapier engine steps a free joint only as the root",
+                j.name
+            )));
+        }
+        if substeps == 0 {
+            return Err(SimError::State("the rapier engine needs at least one substep".into()));
+        }
+        let mut robot = RapierRobot::build(model);
+        for (g, (_, c)) in model.geoms.iter().zip(robot.colliders.iter_mut()) {
+            let groups = InteractionGroups::new(
+                Group::from_bits_truncate(g.contype),
+                Group::from_bits_truncate(g.conaffinity),
+                InteractionTestMode::Or,
+            );
+            c.set_collision_groups(groups);
+            c.set_friction_combine_rule(CoefficientCombineRule::Max);
+            // MuJoCo's contact margin: a pair's margin is the sum of its geoms', and rapier's
+            // skins add likewise; contacts hold the surfaces `margin - gap` apart in both.
+            c.set_contact_skin(g.margin - g.gap);
+            c.set_active_hooks(ActiveHooks::FILTER_CONTACT_PAIRS);
+        }
+        let handles: Vec<ColliderHandle> = robot.colliders.iter().map(|(h, _)| h).collect();
+        let mut collider_geom =
+            vec![usize::MAX; handles.iter().map(|h| h.into_raw_parts().0 as usize + 1).max().unwrap_or(0)];
+        for (g, h) in handles.iter().enumerate() {
+            collider_geom[h.into_raw_parts().0 as usize] = g;
+        }
+        let pairs = PairFilter {
+            allowed: model
+                .pairs
+                .iter()
+                .flat_map(|p| [(handles[p.g1], handles[p.g2]), (handles[p.g2], handles[p.g1])])
+                .collect(),
+        };
+        for h in robot.link_joint.iter().flatten() {
+            if let Some((mb, id)) = robot.multibodies.get_mut(*h) {
+                mb.link_mut(id).expect("multibody link").joint.data.set_contacts_enabled(false);
+            }
+        }
+        for j in model.joints.iter().filter(|j| j.limited) {
+            let h = robot.link_joint[j.link].expect("hinge/slide link has a multibody joint");
+            let (mb, id) = robot.multibodies.get_mut(h).expect("multibody joint");
+            let s = softness(model, &j.solref_limit, &j.solimp_limit);
+            mb.link_mut(id).expect("multibody link").joint.data.softness = s;
+        }
+        // No stabilization iterations: rapier's default re-solves each substep without the soft
+        // constraints' position bias, so that a limit or contact corrects its violation by a
+        // pseudo-velocity that leaves no real velocity behind. MuJoCo's reference acceleration
+        // -B v - K r is real acceleration (a violated limit flings the joint out at K r / B), and
+        // without the relaxation rapier's soft step is the same spring-damper: on Ant-v4 from rest
+        // with every ankle 0.52 rad past its limit, after 3 timesteps MuJoCo's ankle moves at 9.6
+        // rad/s, rapier's at under 0.01 rad/s with the relaxation and 9.8 without (the test
+        // `violated_limits_push_with_real_velocity`); one-step next_qvel RMS/std on the
+        // committed traces (2026-12-18) went from 0.15 to 0.08 on Hopper-v4, 0.18 to 0.14 on
+        // Walker2d-v4 and 0.32 to 0.25 on Ant-v4.
+        let mut params = IntegrationParameters {
+            dt: model.opt.timestep,
+            num_solver_iterations: substeps,
+            num_internal_stabilization_iterations: 0,
+            ..Default::default()
+        };
+        if let Some(s) = contact_softness(model) {
+            // The robots touch the world's fixed ground: the static softness is the one in use.
+            params.contact_softness = s;
+            params.static_contact_softness = s;
+        }
+        let g = model.opt.gravity;
+        Ok(RapierEngine {
+            robot,
+            params,
+            pipeline: PhysicsPipeline::new(),
+            islands: IslandManager::new(),
+            broad_phase: BroadPhaseBvh::new(),
+            narrow_phase: NarrowPhase::new(),
+            ccd: CCDSolver::new(),
+            soft_bodies: SoftBodySet::new(),
+            gravity: Vector::new(g.x, g.y, g.z),
+            pairs,
+            force: vec![0.0; model.nv],
+            qfrc_applied: vec![0.0; model.nv],
+            collider_geom,
+        })
+    }
+}
+
+/// Robots and states the unit tests of the rapier engine share.
+#[cfg(test)]
+pub(crate) mod testing {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+
+    pub(crate) fn robot(name: &str) -> Model {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/urdf/");
+        let urdf = std::fs::read_to_string(format!("{dir}{name}.urdf")).expect("urdf");
+        let side = std::fs::read_to_string(format!("{dir}{name}.toml")).expect("sidecar");
+        Model::from_urdf_str(&urdf, &side, name).expect("robot compiles")
+    }
+
+    /// A state of `m` high in the air, every joint inside its range, the root turned and every
+    /// dof moving (a deterministic spread of values).
+    pub(crate) fn airborne_state(m: &Model) -> (Vec<f64>, Vec<f64>) {
+        let mut qpos = m.qpos0.clone();
+        let q = UnitQuaternion::from_euler_angles(0.3, 0.7, 0.2);
+        qpos[2] += 5.0;
+        qpos[3..7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+        for j in m.joints.iter().filter(|j| j.kind != JointKind::Free) {
+            let mid = if j.limited { 0.5 * (j.range[0] + j.range[1]) } else { 0.0 };
+            let half = if j.limited { 0.3 * (j.range[1] - j.range[0]) } else { 0.1 };
+            qpos[j.qpos_adr] = mid + half * (j.qpos_adr as f64).sin();
+        }
+        let qvel = (0..m.nv).map(|k| 0.5 * (1.7 * k as f64).cos()).collect();
+        (qpos, qvel)
+    }
+
+    pub(crate) fn engine(m: &Model) -> RapierEngine {
+        RapierEngine::new(m, default_substeps(m)).expect("rapier engine")
+    }
+}

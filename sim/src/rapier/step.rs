@@ -1,0 +1,162 @@
+//! One timestep on rapier: MuJoCo's generalized forces (gear motors, springs, `qfrc_applied`)
+//! as wrench pairs on the bodies, then rapier's substepped pipeline.
+
+use super::RapierEngine;
+use crate::model::{JointKind, Model};
+use nalgebra::Vector3;
+use rapier3d_f64::prelude::*;
+
+impl RapierEngine {
+    /// One timestep with controls `ctrl`.
+    pub fn step(&mut self, model: &Model, ctrl: &[f64]) {
+        self.generalized_forces(model, ctrl);
+        self.apply_forces(model);
+        self.pipeline.step(
+            self.gravity,
+            &self.params,
+            &mut self.islands,
+            &mut self.broad_phase,
+            &mut self.narrow_phase,
+            &mut self.robot.bodies,
+            &mut self.robot.colliders,
+            &mut self.robot.impulse_joints,
+            &mut self.robot.multibodies,
+            &mut self.soft_bodies,
+            &mut self.ccd,
+            &self.pairs,
+            &(),
+        );
+    }
+
+    /// Actuator forces gear * clamp(ctrl), joint springs and `qfrc_applied` on each dof.
+    fn generalized_forces(&mut self, model: &Model, ctrl: &[f64]) {
+        self.force.copy_from_slice(&self.qfrc_applied);
+        for (a, &u) in model.actuators.iter().zip(ctrl) {
+            let u = if a.ctrllimited { u.clamp(a.ctrlrange[0], a.ctrlrange[1]) } else { u };
+            self.force[a.dof] += a.gear * u;
+        }
+        for j in model.joints.iter().filter(|j| j.stiffness != 0.0 && j.kind != JointKind::Free) {
+            let h = self.robot.link_joint[j.link].expect("hinge/slide link has a multibody joint");
+            let (mbj, id) = self.robot.multibodies.get(h).expect("multibody joint");
+            let c = if j.kind == JointKind::Hinge { 3 } else { 0 };
+            let q = mbj.link(id).expect("multibody link").joint.coords()[c] + j.qpos_ref;
+            self.force[j.dof_adr] -= j.stiffness * (q - j.springref);
+        }
+    }
+
+    /// The dofs' generalized forces as wrench pairs on the bodies (reset every step: rapier's user
+    /// forces persist).
+    fn apply_forces(&mut self, model: &Model) {
+        for &b in &self.robot.link_body {
+            self.robot.bodies[b].reset_forces(false);
+            self.robot.bodies[b].reset_torques(false);
+        }
+        for j in &model.joints {
+            if j.kind == JointKind::Free {
+                // MuJoCo's free-joint force: a force at the body origin (world axes) and a
+                // torque in body axes; the root's parent is the world.
+                let f = &self.force[j.dof_adr..j.dof_adr + 6];
+                if f.iter().any(|&x| x != 0.0) {
+                    let pose = self.robot.link_pose(j.link);
+                    let b = &mut self.robot.bodies[self.robot.link_body[j.link]];
+                    let torque = pose.rotation * Vector3::new(f[3], f[4], f[5]);
+                    let o = pose.translation.vector;
+                    b.add_force_at_point(Vector::new(f[0], f[1], f[2]), Vector::new(o.x, o.y, o.z), false);
+                    b.add_torque(Vector::new(torque.x, torque.y, torque.z), false);
+                }
+                continue;
+            }
+            let f = self.force[j.dof_adr];
+            if f == 0.0 {
+                continue;
+            }
+            let (child, parent) = (self.robot.link_body[j.link], self.robot.link_body[model.links[j.link].parent]);
+            let rot = self.robot.bodies[child].position().rotation;
+            let a: Vector3<f64> = j.axis;
+            let axis = rot * Vector::new(a.x, a.y, a.z);
+            match j.kind {
+                JointKind::Hinge => {
+                    self.robot.bodies[child].add_torque(axis * f, false);
+                    self.robot.bodies[parent].add_torque(-axis * f, false);
+                }
+                JointKind::Slide => {
+                    let com = self.robot.bodies[child].center_of_mass();
+                    self.robot.bodies[child].add_force(axis * f, false);
+                    self.robot.bodies[parent].add_force_at_point(-axis * f, com, false);
+                }
+                JointKind::Free => unreachable!("handled above"),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::testing::{airborne_state, engine, robot};
+    use crate::derived::Derived;
+    use nalgebra::Vector3;
+
+    /// In free flight without gravity the whole robot's centre of mass moves on a straight line
+    /// at constant speed, however its links spin (up to the integrator's error). Humanoid's torso
+    /// has its centre of mass off its frame: with rapier's free root at the frame instead of the
+    /// centre of mass, the centre of mass wanders off its line (measured 2026-12-18 over 0.3 s:
+    /// 3.6e-3 m with the root at its frame, 1.4e-5 m at its centre of mass).
+    #[test]
+    fn free_flight_keeps_the_centre_of_mass_on_a_line() {
+        let mut m = robot("humanoid");
+        m.opt.gravity = Vector3::zeros();
+        let (qpos, qvel) = airborne_state(&m);
+        let mut r = engine(&m);
+        r.set_state(&m, &qpos, &qvel);
+        let mut d = crate::Data::new(&m);
+        let mut der = Derived::new(&m);
+        let mut com = |d: &mut crate::Data, q: &[f64]| {
+            d.qpos.copy_from_slice(q);
+            crate::kinematics::positions(&m, d);
+            crate::derived::subtree_com(&m, d, &mut der);
+            der.subtree_com[1]
+        };
+        let (mut q, mut v) = (qpos.clone(), qvel.clone());
+        let c0 = com(&mut d, &qpos);
+        r.step(&m, &vec![0.0; m.nu()]);
+        r.state(&m, &mut q, &mut v);
+        let c1 = com(&mut d, &q);
+        let velocity = (c1 - c0) / m.opt.timestep;
+        let mut worst: f64 = 0.0;
+        for n in 2..=100 {
+            r.step(&m, &vec![0.0; m.nu()]);
+            r.state(&m, &mut q, &mut v);
+            let predicted = c0 + velocity * (n as f64 * m.opt.timestep);
+            worst = worst.max((com(&mut d, &q) - predicted).norm());
+        }
+        assert!(worst < 1e-4, "centre of mass off its line by {worst:e} m");
+    }
+
+    /// A violated joint limit pushes the joint out with real velocity, as MuJoCo's reference
+    /// acceleration -B v - K r does (K r / B = 26 r /s for solref (0.02, 1)), not with a
+    /// position-only correction: Ant in the air from rest with every ankle at 0, 0.52 rad below
+    /// its limit. Measured 2026-12-18 after 3 timesteps: rapier 9.8 rad/s without the
+    /// stabilization pass, under 0.01 rad/s with it; the MuJoCo engine 9.6 (printed alongside).
+    #[test]
+    fn violated_limits_push_with_real_velocity() {
+        let mut m = robot("ant");
+        m.opt.gravity = Vector3::zeros();
+        let mut qpos = m.qpos0.clone();
+        qpos[2] += 5.0;
+        let j = m.joints.iter().find(|j| j.name == "ankle_1").expect("ankle_1");
+        assert!(qpos[j.qpos_adr] < j.range[0] - 0.5);
+        let mut r = engine(&m);
+        r.set_state(&m, &qpos, &vec![0.0; m.nv]);
+        let mut d = crate::Data::new(&m);
+        crate::set_state(&m, &mut d, &qpos, &vec![0.0; m.nv]).expect("state");
+        let (mut q, mut v) = (qpos.clone(), vec![0.0; m.nv]);
+        for _ in 0..3 {
+            r.step(&m, &vec![0.0; m.nu()]);
+            crate::step(&m, &mut d);
+        }
+        r.state(&m, &mut q, &mut v);
+        let (ours, mujoco) = (v[j.dof_adr], d.qvel[j.dof_adr]);
+        eprintln!("ankle_1 after 3 timesteps: rapier {ours:.3} rad/s, MuJoCo engine {mujoco:.3} rad/s");
+        assert!(ours > 5.0, "rapier's ankle leaves its violated limit at {ours} rad/s");
+    }
+}
