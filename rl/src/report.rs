@@ -1,6 +1,10 @@
 //! `rl report RUNS_ROOT --out DIR`: one page of a set of training runs. Every directory under
 //! RUNS_ROOT holding a `metrics.csv` is a run; runs are grouped per env and per curve (the
-//! algorithm, otr's variant and its departures, as `rl plot` labels them). Per env the page has the
+//! algorithm, otr's variant and its departures, as `rl plot` labels them) within a study: the runs
+//! of one env that sit in one directory. Where an env's runs sit in several directories (a 3-seed
+//! study in `hopper-v4/`, a pair for another purpose in `sim-to-sim/hopper-v4/`), the runs outside
+//! the directory holding most of them get the directory in their label (`td3 [sim-to-sim/hopper-v4]`),
+//! so that two studies' seed 1 are never averaged as two seeds. Per env the page has the
 //! learning curves (`rl plot`'s figure, `DIR/<env>.png`), a table of the evaluations (mean and 95%
 //! confidence interval over seeds, Student t, at fixed steps and at each run's end; the best
 //! evaluation; wall time; env steps per second) and each run's configuration where it differs from
@@ -306,10 +310,39 @@ padding-bottom:.2em}table{border-collapse:collapse;margin:1em 0;font-size:.92em}
 padding:.3em .6em;text-align:left;vertical-align:top}th{background:#f3f3f3}td.n,th.n{text-align:right;\
 font-variant-numeric:tabular-nums;white-space:nowrap}img{max-width:100%;border:1px solid #eee}code{font-size:.95em}";
 
+/// Keep an env's studies apart: runs outside the directory (relative to `root`) that holds most of
+/// that env's runs get their directory appended to their label.
+fn label_studies(root: &Path, figs: &mut [RunFigures]) {
+    let study = |f: &RunFigures| {
+        let parent = f.run.dir.parent().unwrap_or(&f.run.dir);
+        parent.strip_prefix(root).unwrap_or(parent).display().to_string()
+    };
+    let mut counts: BTreeMap<(String, String), usize> = BTreeMap::new();
+    for f in figs.iter() {
+        *counts.entry((f.run.env.clone(), study(f))).or_default() += 1;
+    }
+    let mut main: BTreeMap<&str, (&str, usize)> = BTreeMap::new();
+    for ((env, dir), &n) in &counts {
+        let e = main.entry(env).or_insert((dir, n));
+        if n > e.1 {
+            *e = (dir, n);
+        }
+    }
+    let main: BTreeMap<String, String> = main.into_iter().map(|(e, (d, _))| (e.to_string(), d.to_string())).collect();
+    for f in figs.iter_mut() {
+        let dir = study(f);
+        if main.get(&f.run.env) != Some(&dir) {
+            let shown = if dir.is_empty() { ".".to_string() } else { dir };
+            f.run.label = format!("{} [{shown}]", f.run.label);
+        }
+    }
+}
+
 /// Write the report of the runs under `root` into `out`.
 pub fn write(root: &Path, out: &Path) -> Result<Summary> {
     let dirs = find_runs(root)?;
-    let figs = dirs.iter().map(|d| RunFigures::of(d)).collect::<Result<Vec<_>>>()?;
+    let mut figs = dirs.iter().map(|d| RunFigures::of(d)).collect::<Result<Vec<_>>>()?;
+    label_studies(root, &mut figs);
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut by_env: BTreeMap<&str, Vec<&RunFigures>> = BTreeMap::new();
     for f in &figs {

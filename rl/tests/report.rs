@@ -36,6 +36,8 @@ fn report_tables_hold_the_runs_means_and_intervals() {
     fake_run(&r.join("hopper/sac-s2"), "Hopper-v4", "sac", "seed = 2\n", &[0.0, 30.0, 70.0]);
     fake_run(&r.join("hopper/td3-s1"), "Hopper-v4", "td3", "td3.policy_delay = 3\n", &[5.0, 6.0]);
     fake_run(&r.join("deeper/more/ip"), "InvertedPendulum-v4", "sac", "", &[1000.0]);
+    // Another study's sac seed 1 on Hopper: its own curve, not a third seed of the first study's.
+    fake_run(&r.join("pairs/hopper/sac-s1"), "Hopper-v4", "sac", "seed = 1\n", &[1000.0, 1000.0, 1000.0]);
     let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/checkpoints/otr-v1/best.safetensors");
     std::fs::copy(fixture, r.join("deeper/more/ip/best.safetensors")).unwrap();
     let out = r.join("report");
@@ -47,6 +49,8 @@ fn report_tables_hold_the_runs_means_and_intervals() {
     let sac = md.lines().find(|l| l.starts_with("| sac | 2 |")).unwrap_or_else(|| panic!("{md}"));
     let cells: Vec<&str> = sac.split('|').map(str::trim).collect();
     assert_eq!(&cells[3..7], ["20 ± 127", "60 ± 127", "15k", "60 ± 127"], "at 10k, end, end step, best: {sac}");
+    let pair = md.lines().find(|l| l.starts_with("| sac [pairs/hopper] | 1 |")).unwrap_or_else(|| panic!("{md}"));
+    assert!(pair.starts_with("| sac [pairs/hopper] | 1 | 1000 | 1000 | 15k |"), "{pair}");
     let td3 = md.lines().find(|l| l.starts_with("| td3 | 1 |")).unwrap();
     assert!(td3.starts_with("| td3 | 1 | 6 | 6 | 10k | 6 |"), "at 10k, at the end (10k), best: {td3}");
     assert!(md.contains("td3.policy_delay = 3"), "the departure from the default is listed: {md}");
