@@ -1,7 +1,13 @@
 """Generate real-MuJoCo reference traces (format mujoco-trace/1, JSON Lines) for our fidelity tests.
 
 Usage: python tools/gen_traces.py Hopper-v4 [--episodes 10] [--steps 55] [--seed 0] [--out FILE]
+       [--policy FILE.safetensors]
 (default output tests/data/<env>.trace.jsonl.gz; a name ending in .gz is gzipped)
+
+With --policy the actions are a policy's (an `rl train` export, its deterministic action), every
+episode from Gymnasium's reset: a trace of the states that policy's gait visits in real MuJoCo, to
+replay on an engine (`rl replay --trace FILE --kwargs '{"physics":"rapier"}' --report`) and see
+where that gait meets a different physics. Such traces are diagnostics, not fidelity references.
 
 Line 1 is a header; each further line is one env step from a given state: the generator calls the
 unwrapped env's set_state(qpos, qvel) right before step(action), so every line stands alone. Episodes
@@ -42,7 +48,12 @@ def main():
     ap.add_argument("--lift", type=float, default=0.6, help="height added to the root in lifted episodes")
     ap.add_argument("--kwargs", default="{}", help="JSON keyword arguments for gymnasium.make")
     ap.add_argument("--out")
+    ap.add_argument("--policy", help="take the actions from this exported policy (kind 'policy')")
     a = ap.parse_args()
+    policy = None
+    if a.policy:
+        from run_policy_mujoco import load_policy
+        policy = load_policy(a.policy)
     kwargs = json.loads(a.kwargs)
     env, u = make(a.env_id, **kwargs)
     m = u.model
@@ -54,18 +65,20 @@ def main():
         header = {"format": "mujoco-trace/1", "env": a.env_id, "kwargs": kwargs, "nq": int(m.nq),
                   "nv": int(m.nv), "nu": int(m.nu), "obs_dim": int(env.observation_space.shape[0]),
                   "dt": float(u.dt), **versions(), "seed": a.seed,
-                  "generator": "tools/gen_traces.py"}
+                  "generator": "tools/gen_traces.py", **({"policy": a.policy} if a.policy else {})}
         f.write(json.dumps(header) + "\n")
         for ep in range(a.episodes):
-            kind = KINDS[ep % len(KINDS)]
-            lifted = (ep // len(KINDS)) % 2 == 1
-            env.reset(seed=a.seed * 1000 + ep)
+            kind = "policy" if policy else KINDS[ep % len(KINDS)]
+            lifted = not policy and (ep // len(KINDS)) % 2 == 1
+            obs, _ = env.reset(seed=a.seed * 1000 + ep)
             qpos, qvel = u.data.qpos.copy(), u.data.qvel.copy()
             if lifted:
                 qpos[root_height_index(m)] += a.lift
             act = np.zeros(m.nu)
             for t in range(a.steps):
-                if kind == "passive":
+                if kind == "policy":
+                    act = policy(obs)
+                elif kind == "passive":
                     act = np.zeros(m.nu)
                 elif kind == "smooth":
                     act = 0.8 * act + 0.2 * rng.uniform(low, high) * 2.0
