@@ -8,7 +8,8 @@ with each score's ratio to the engine the policy was trained on (`--trained-on`,
 Needs a release build of `rl` (cargo build --release -p rl).
 
 Usage: python tools/sim_to_sim.py --env Hopper-v4 results/hopper-v4/otr-tr-s1/best.safetensors [...]
-       [--episodes 10] [--seed 0] [--trained-on mujoco|rapier] [--json]
+       [--episodes 10] [--seed 0] [--trained-on mujoco|rapier] [--json] [--rl PATH]
+(--rl: another build of `rl`, e.g. one against a patched rapier, for both engines' scores)
 """
 import argparse
 import json
@@ -20,8 +21,8 @@ ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 RL = os.path.join(ROOT, "target", "release", "rl")
 
 
-def ours(policy, env_id, episodes, seed, kwargs):
-    cmd = [RL, "eval", "--policy", policy, "--env", env_id, "--episodes", str(episodes), "--seed", str(seed),
+def ours(rl, policy, env_id, episodes, seed, kwargs):
+    cmd = [rl, "eval", "--policy", policy, "--env", env_id, "--episodes", str(episodes), "--seed", str(seed),
            "--kwargs", json.dumps(kwargs), "--json"]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True)
     return json.loads(out.stdout)["mean_return"]
@@ -45,11 +46,12 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--trained-on", choices=["mujoco", "rapier"], default="mujoco")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--rl", default=RL, help="the rl binary (default: target/release/rl)")
     a = ap.parse_args()
     rows = []
     for p in a.policies:
-        mj = ours(p, a.env, a.episodes, a.seed, {})
-        rp = ours(p, a.env, a.episodes, a.seed, {"physics": "rapier"})
+        mj = ours(a.rl, p, a.env, a.episodes, a.seed, {})
+        rp = ours(a.rl, p, a.env, a.episodes, a.seed, {"physics": "rapier"})
         real = real_mujoco(p, a.env, a.episodes, a.seed)
         rows.append({"policy": p, "env": a.env, "mujoco_engine": mj, "rapier_engine": rp, "real_mujoco": real})
     if a.json:
