@@ -313,26 +313,28 @@ font-variant-numeric:tabular-nums;white-space:nowrap}img{max-width:100%;border:1
 /// Keep an env's studies apart: runs outside the directory (relative to `root`) that holds most of
 /// that env's runs get their directory appended to their label.
 fn label_studies(root: &Path, figs: &mut [RunFigures]) {
-    let study = |f: &RunFigures| {
-        let parent = f.run.dir.parent().unwrap_or(&f.run.dir);
-        parent.strip_prefix(root).unwrap_or(parent).display().to_string()
-    };
-    let mut counts: BTreeMap<(String, String), usize> = BTreeMap::new();
-    for f in figs.iter() {
-        *counts.entry((f.run.env.clone(), study(f))).or_default() += 1;
+    let studies: Vec<String> = figs
+        .iter()
+        .map(|f| {
+            let parent = f.run.dir.parent().unwrap_or(&f.run.dir);
+            parent.strip_prefix(root).unwrap_or(parent).display().to_string()
+        })
+        .collect();
+    let mut counts: BTreeMap<(String, &str), usize> = BTreeMap::new();
+    for (f, study) in figs.iter().zip(&studies) {
+        *counts.entry((f.run.env.clone(), study)).or_default() += 1;
     }
-    let mut main: BTreeMap<&str, (&str, usize)> = BTreeMap::new();
-    for ((env, dir), &n) in &counts {
-        let e = main.entry(env).or_insert((dir, n));
+    // Each env's own directory: the one with the most of its runs (the first in path order on a tie).
+    let mut main: BTreeMap<String, (&str, usize)> = BTreeMap::new();
+    for ((env, study), n) in counts {
+        let e = main.entry(env).or_insert((study, n));
         if n > e.1 {
-            *e = (dir, n);
+            *e = (study, n);
         }
     }
-    let main: BTreeMap<String, String> = main.into_iter().map(|(e, (d, _))| (e.to_string(), d.to_string())).collect();
-    for f in figs.iter_mut() {
-        let dir = study(f);
-        if main.get(&f.run.env) != Some(&dir) {
-            let shown = if dir.is_empty() { ".".to_string() } else { dir };
+    for (f, study) in figs.iter_mut().zip(&studies) {
+        if main[&f.run.env].0 != study {
+            let shown = if study.is_empty() { "." } else { study };
             f.run.label = format!("{} [{shown}]", f.run.label);
         }
     }
