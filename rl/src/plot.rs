@@ -238,7 +238,9 @@ pub fn draw(curves: &[Curve], metric: &str, x_axis: XAxis, each: bool, out: &Pat
     };
     let cols = envs.len().min(3);
     let rows = envs.len().div_ceil(cols);
-    let size = (PANEL.0 * cols as u32, PANEL.1 * rows as u32 + TITLE_HEIGHT);
+    let per_panel = envs.iter().map(|e| curves.iter().filter(|c| c.env == *e).count()).max().unwrap_or(0);
+    let legend = legend_height(per_panel);
+    let size = (PANEL.0 * cols as u32, (PANEL.1 + legend) * rows as u32 + TITLE_HEIGHT);
     let ext = out.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
     let err = |e: String| anyhow!("{}: {e}", out.display());
     match ext.as_str() {
@@ -256,26 +258,25 @@ pub fn draw(curves: &[Curve], metric: &str, x_axis: XAxis, each: bool, out: &Pat
     }
 }
 
-/// The legend's corner: the quarter of the panel holding the fewest of the curves' points.
-fn emptiest_corner(curves: &[&Curve], (x0, x1): (f64, f64), (y0, y1): (f64, f64)) -> SeriesLabelPosition {
-    let mut count = [0usize; 4]; // upper left, upper right, lower left, lower right
-    for c in curves {
-        for (i, x) in c.x.iter().enumerate() {
-            for y in [c.lo[i], c.mean[i], c.hi[i]] {
-                let right = (x - x0) / (x1 - x0) > 0.5;
-                let lower = (y - y0) / (y1 - y0) < 0.5;
-                count[usize::from(right) + 2 * usize::from(lower)] += 1;
-            }
-        }
-    }
-    let best = (0..4).min_by_key(|&i| count[i]).unwrap_or(0);
-    [
-        SeriesLabelPosition::UpperLeft,
-        SeriesLabelPosition::UpperRight,
-        SeriesLabelPosition::LowerLeft,
-        SeriesLabelPosition::LowerRight,
-    ][best]
-        .clone()
+/// Height of the legend under each panel for `curves` entries: one line each, so that no legend
+/// covers a curve however many a panel holds.
+pub fn legend_height(curves: usize) -> u32 {
+    LEGEND_LINE * curves as u32 + 12
+}
+const LEGEND_LINE: u32 = 18;
+
+/// The y range of a panel: the means' range, widened to the bands but never by more than a quarter
+/// of it (a 3-seed Student-t band is often several times the spread of the means and would flatten
+/// every curve; the band is cut at the panel's edge).
+fn y_range(curves: &[&Curve]) -> (f64, f64) {
+    let fold = |f: fn(&Curve) -> &Vec<f64>, init: f64, pick: fn(f64, f64) -> f64| {
+        curves.iter().flat_map(|c| f(c).iter().copied()).filter(|v| v.is_finite()).fold(init, pick)
+    };
+    let (m0, m1) = (fold(|c| &c.mean, f64::INFINITY, f64::min), fold(|c| &c.mean, f64::NEG_INFINITY, f64::max));
+    let reach = (m1 - m0) * 0.25;
+    let (y0, y1) = (fold(|c| &c.lo, m0, f64::min).max(m0 - reach), fold(|c| &c.hi, m1, f64::max).min(m1 + reach));
+    let pad = ((y1 - y0) * 0.05).max(1e-9);
+    (y0 - pad, y1 + pad)
 }
 
 type DrawResult<DB> = std::result::Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
@@ -298,20 +299,18 @@ fn draw_on<DB: DrawingBackend>(
         XAxis::Wall => "wall-clock hours",
     };
     for (env, panel) in envs.iter().zip(body.split_evenly(grid)) {
+        let (panel, legend) = panel.split_vertically(PANEL.1);
         let mine: Vec<&Curve> = curves.iter().filter(|c| c.env == *env).collect();
-        let fold = |f: fn(&Curve) -> &Vec<f64>, init: f64, pick: fn(f64, f64) -> f64| {
-            mine.iter().flat_map(|c| f(c).iter().copied()).filter(|v| v.is_finite()).fold(init, pick)
-        };
-        let (x0, x1) = (fold(|c| &c.x, f64::INFINITY, f64::min).min(0.0), fold(|c| &c.x, f64::NEG_INFINITY, f64::max));
-        let (y0, y1) = (fold(|c| &c.lo, f64::INFINITY, f64::min), fold(|c| &c.hi, f64::NEG_INFINITY, f64::max));
-        let pad = ((y1 - y0) * 0.05).max(1e-9);
+        let xs = || mine.iter().flat_map(|c| c.x.iter().copied()).filter(|v| v.is_finite());
+        let (x0, x1) = (xs().fold(0.0, f64::min), xs().fold(f64::NEG_INFINITY, f64::max));
         let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
+        let (y0, y1) = y_range(&mine);
         let mut chart = ChartBuilder::on(&panel)
             .caption(*env, ("sans-serif", 18))
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(60)
-            .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))?;
+            .build_cartesian_2d(x0..x1, y0..y1)?;
         chart
             .configure_mesh()
             .x_desc(x_desc)
@@ -323,11 +322,13 @@ fn draw_on<DB: DrawingBackend>(
                 XAxis::Steps => format!("{v:.0}"),
                 XAxis::Wall => format!("{v:.2}"),
             })
-            .y_label_formatter(&|v| if (y1 - y0).abs() >= 20.0 { format!("{v:.0}") } else { format!("{v:.3}") })
+            .y_label_formatter(&|v| if (y1 - y0).abs() >= 25.0 { format!("{v:.0}") } else { format!("{v:.3}") })
             .light_line_style(RGBColor(238, 238, 238))
             .bold_line_style(RGBColor(215, 215, 215))
             .label_style(("sans-serif", 13))
             .draw()?;
+        // Many overlapping bands at 0.2 turn to one grey: lighter the more curves a panel holds.
+        let band_alpha = if mine.len() > 4 { 0.08 } else { 0.2 };
         for (i, c) in mine.iter().enumerate() {
             let (r, g, b) = COLORS[i % COLORS.len()];
             let color = RGBColor(r, g, b).to_rgba();
@@ -335,23 +336,17 @@ fn draw_on<DB: DrawingBackend>(
                 let band: Vec<(f64, f64)> =
                     c.x.iter()
                         .zip(&c.hi)
-                        .map(|(&x, &y)| (x, y))
-                        .chain(c.x.iter().zip(&c.lo).rev().map(|(&x, &y)| (x, y)))
+                        .chain(c.x.iter().zip(&c.lo).rev())
+                        .map(|(&x, &y)| (x, y.clamp(y0, y1)))
                         .collect();
-                chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.2).filled())))?;
+                chart.draw_series(std::iter::once(Polygon::new(band, color.mix(band_alpha).filled())))?;
             }
             chart
-                .draw_series(LineSeries::new(c.x.iter().copied().zip(c.mean.iter().copied()), color.stroke_width(2)))?
-                .label(format!("{} (n = {})", c.label, c.seeds))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+                .draw_series(LineSeries::new(c.x.iter().copied().zip(c.mean.iter().copied()), color.stroke_width(2)))?;
+            let y = 6 + LEGEND_LINE as i32 * i as i32;
+            legend.draw(&PathElement::new(vec![(72, y + 8), (92, y + 8)], color.stroke_width(2)))?;
+            legend.draw(&Text::new(format!("{} (n = {})", c.label, c.seeds), (98, y), ("sans-serif", 13)))?;
         }
-        chart
-            .configure_series_labels()
-            .position(emptiest_corner(&mine, (x0, x1), (y0 - pad, y1 + pad)))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .label_font(("sans-serif", 13))
-            .draw()?;
     }
     Ok(())
 }
@@ -387,6 +382,25 @@ mod tests {
         // Before the variants: the paper's reading, with the keys the run set otherwise.
         let old: toml::Value = toml::from_str("n_action_samples = 50\nlog_std = \"fixed\"").unwrap();
         assert_eq!(otr_label(&old), "otr [log_std=\"fixed\"]");
+    }
+
+    /// The y range follows the means: a band inside a quarter of their range is shown whole, a
+    /// wider one is cut there (and padded 5% either way).
+    #[test]
+    fn y_range_follows_the_means_not_a_wide_band() {
+        let curve = |mean: &[f64], half: f64| Curve {
+            env: "E".into(),
+            label: "a".into(),
+            seeds: 3,
+            x: (0..mean.len()).map(|i| i as f64).collect(),
+            mean: mean.to_vec(),
+            lo: mean.iter().map(|m| m - half).collect(),
+            hi: mean.iter().map(|m| m + half).collect(),
+        };
+        let (narrow, wide) = (curve(&[0.0, 1000.0], 100.0), curve(&[0.0, 1000.0], 5000.0));
+        let close = |(a, b): (f64, f64), (c, d): (f64, f64)| (a - c).abs() < 1e-9 && (b - d).abs() < 1e-9;
+        assert!(close(y_range(&[&narrow]), (-100.0 - 60.0, 1100.0 + 60.0)), "{:?}", y_range(&[&narrow]));
+        assert!(close(y_range(&[&wide]), (-250.0 - 75.0, 1250.0 + 75.0)), "{:?}", y_range(&[&wide]));
     }
 
     /// A run on rapier is its own curve; the default physics, named or not, is not marked.

@@ -357,7 +357,10 @@ pub fn write(root: &Path, out: &Path) -> Result<Summary> {
          envs; a curve is the mean over its seeds with a 95% confidence interval (Student t over seeds), \
          and so is each table cell (mean ± half-width; no interval for one seed). A run's configuration \
          lists its keys that differ from today's embedded default; a run from before a key existed \
-         lacks it (and ran without it). Written by `rl report`.",
+         lacks it (and ran without it). An otr curve's brackets name its variant and the keys in which \
+         it departs from that preset; `otr` alone is a run from before the variants were named (the \
+         paper's reading). A curve's band is cut at its panel's edge. \
+         Written by `rl report`.",
         figs.len(),
         by_env.len()
     ));

@@ -88,7 +88,8 @@ fn curves_pass_through_the_means_and_bands_mark_several_seeds() {
     assert_eq!(&bytes[1..4], b"PNG");
     let (w, h) =
         (u32::from_be_bytes(bytes[16..20].try_into().unwrap()), u32::from_be_bytes(bytes[20..24].try_into().unwrap()));
-    assert_eq!((w, h), (rl::plot::PANEL.0, rl::plot::PANEL.1 + 30), "one panel and the title");
+    let legend = rl::plot::legend_height(1);
+    assert_eq!((w, h), (rl::plot::PANEL.0, rl::plot::PANEL.1 + legend + 30), "one panel, its legend and the title");
 }
 
 #[test]
