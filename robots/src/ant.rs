@@ -17,7 +17,7 @@
 //! v4 quirks kept: healthy reward paid while `terminate_when_unhealthy` even when unhealthy;
 //! `info["reward_ctrl"]` holds minus the contact cost when `use_contact_forces`.
 
-use crate::env::{BoxSpace, Env, EnvError, Info, ObsBlock, Step};
+use crate::env::{BoxSpace, Env, EnvError, Info, ObsBlock, StepOutcome};
 use crate::kwargs::Kwargs;
 use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
@@ -210,15 +210,15 @@ impl Env for Ant {
         }
         BoxSpace::unbounded(n)
     }
-    fn obs(&self) -> Vec<f64> {
+    fn write_obs(&self, o: &mut Vec<f64>) {
         let (q, v) = (&self.base.data.qpos, &self.base.data.qvel);
         let skip = if self.p.exclude_current_positions_from_observation { 2 } else { 0 };
-        let mut o: Vec<f64> = q[skip..].iter().chain(v.iter()).copied().collect();
+        o.clear();
+        o.extend(q[skip..].iter().chain(v.iter()));
         if self.p.contact_forces_in_obs {
             let first = if self.version == Version::V4 { 0 } else { 1 };
             o.extend(self.cfrc_ext[first..].iter().flatten().map(|&x| self.clipped(x)));
         }
-        o
     }
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
         let (qpos, _) = self.base.reset_model(seed, self.p.reset_noise_scale, VelocityNoise::Normal);
@@ -231,14 +231,14 @@ impl Env for Ant {
         }
         (self.obs(), info)
     }
-    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+    fn step_into(&mut self, action: &[f64], obs: &mut Vec<f64>) -> Result<StepOutcome, EnvError> {
         // The reward reads positions before and after the step as MuJoCo's data holds them.
         let before = self.main_xy();
         let stable = self.base.do_simulation(action)?;
         // Gymnasium calls mj_rnePostConstraint after stepping: cfrc_ext of the last RK stage.
         self.base.external_forces(&mut self.derived);
         self.cfrc_ext.copy_from_slice(&self.derived.cfrc_ext);
-        Ok(crate::assemble_step(self, self.reward(before, action), stable))
+        Ok(crate::assemble_step(self, self.reward(before, action), stable, obs))
     }
     /// After `set_state(prev)` the torso's xpos is its qpos position, which is what the step starts from.
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {

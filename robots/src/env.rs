@@ -110,6 +110,15 @@ pub struct Step {
     pub info: Info,
 }
 
+/// A step's result but the observation, which [`Env::step_into`] writes into the caller's buffer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome {
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub info: Info,
+}
+
 /// What went wrong in an env call or construction.
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
@@ -197,10 +206,24 @@ pub trait Env: Send {
     }
     /// Start a new episode; `seed` reseeds the reset-noise generator.
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info);
+    /// Apply `action` for one control step, the new observation written into `obs` (cleared
+    /// first): no heap allocation once `obs` has room for `obs_dim` numbers, so a vectorised env
+    /// steps without touching the allocator.
+    fn step_into(&mut self, action: &[f64], obs: &mut Vec<f64>) -> Result<StepOutcome, EnvError>;
     /// Apply `action` for one control step.
-    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError>;
+    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+        let mut obs = Vec::with_capacity(self.obs_dim());
+        let StepOutcome { reward, terminated, truncated, info } = self.step_into(action, &mut obs)?;
+        Ok(Step { obs, reward, terminated, truncated, info })
+    }
+    /// Observation of the current state into `out` (cleared first).
+    fn write_obs(&self, out: &mut Vec<f64>);
     /// Observation of the current state.
-    fn obs(&self) -> Vec<f64>;
+    fn obs(&self) -> Vec<f64> {
+        let mut out = Vec::with_capacity(self.obs_dim());
+        self.write_obs(&mut out);
+        out
+    }
     /// Reward, termination and info of a step that went from `prev_qpos` to the current state
     /// under `action` (the reward and health terms of Gymnasium's `step`, as functions of state).
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info);

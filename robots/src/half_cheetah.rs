@@ -16,7 +16,7 @@
 //! `reward_run` and its reset `info` is empty; v5 names it `reward_forward`, returns `x_position`
 //! from reset, and takes `xml_file`, `frame_skip` and `default_camera_config`.
 
-use crate::env::{BoxSpace, Env, EnvError, Info, Step};
+use crate::env::{BoxSpace, Env, EnvError, Info, StepOutcome};
 use crate::kwargs::Kwargs;
 use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
@@ -87,10 +87,11 @@ impl Env for HalfCheetah {
         )
     }
 
-    fn obs(&self) -> Vec<f64> {
+    fn write_obs(&self, o: &mut Vec<f64>) {
         let (q, v) = (&self.base.data.qpos, &self.base.data.qvel);
         let skip = usize::from(self.p.exclude_current_positions_from_observation);
-        q[skip..].iter().chain(v.iter()).copied().collect()
+        o.clear();
+        o.extend(q[skip..].iter().chain(v.iter()));
     }
 
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
@@ -103,9 +104,9 @@ impl Env for HalfCheetah {
         (self.obs(), info)
     }
 
-    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+    fn step_into(&mut self, action: &[f64], obs: &mut Vec<f64>) -> Result<StepOutcome, EnvError> {
         let stable = self.base.do_simulation(action)?;
-        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable))
+        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable, obs))
     }
 
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {

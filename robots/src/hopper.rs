@@ -14,7 +14,7 @@
 //! pays it only when healthy, adds the reward terms and `z_distance_from_origin` to `info`, and
 //! takes `frame_skip` and `xml_file`.
 
-use crate::env::{BoxSpace, Env, EnvError, Info, Step};
+use crate::env::{BoxSpace, Env, EnvError, Info, StepOutcome};
 use crate::kwargs::Kwargs;
 use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
@@ -126,10 +126,11 @@ impl Env for Hopper {
         )
     }
 
-    fn obs(&self) -> Vec<f64> {
+    fn write_obs(&self, o: &mut Vec<f64>) {
         let (q, v) = (&self.base.data.qpos, &self.base.data.qvel);
         let skip = usize::from(self.p.exclude_current_positions_from_observation);
-        q[skip..].iter().copied().chain(v.iter().map(|x| x.clamp(-10.0, 10.0))).collect()
+        o.clear();
+        o.extend(q[skip..].iter().copied().chain(v.iter().map(|x| x.clamp(-10.0, 10.0))));
     }
 
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
@@ -141,9 +142,9 @@ impl Env for Hopper {
         (self.obs(), info)
     }
 
-    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+    fn step_into(&mut self, action: &[f64], obs: &mut Vec<f64>) -> Result<StepOutcome, EnvError> {
         let stable = self.base.do_simulation(action)?;
-        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable))
+        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable, obs))
     }
 
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {

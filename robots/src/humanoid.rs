@@ -18,7 +18,7 @@
 //! Gymnasium's `tendon_length`/`tendon_velocity` info entries are not provided (no force acts
 //! through those tendons).
 
-use crate::env::{BoxSpace, Env, EnvError, Info, ObsBlock, Step};
+use crate::env::{BoxSpace, Env, EnvError, Info, ObsBlock, StepOutcome};
 use crate::kwargs::Kwargs;
 use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
@@ -211,11 +211,12 @@ impl Env for Humanoid {
         n += 6 * nb * usize::from(self.p.include_cfrc_ext_in_observation);
         BoxSpace::unbounded(n)
     }
-    fn obs(&self) -> Vec<f64> {
+    fn write_obs(&self, o: &mut Vec<f64>) {
         let d = &self.base.data;
         let (b0, d0) = self.parts();
         let skip = if self.p.exclude_current_positions_from_observation { 2 } else { 0 };
-        let mut o: Vec<f64> = d.qpos[skip..].iter().chain(d.qvel.iter()).copied().collect();
+        o.clear();
+        o.extend(d.qpos[skip..].iter().chain(d.qvel.iter()));
         // cinert and cvel of the data's current kinematics (after a step: the last RK stage).
         let mut der = self.derived.borrow_mut();
         derived::subtree_com(&self.base.model, d, &mut der);
@@ -232,7 +233,6 @@ impl Env for Humanoid {
         if self.p.include_cfrc_ext_in_observation {
             o.extend(self.cfrc_ext[b0..].iter().flatten());
         }
-        o
     }
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
         let (qpos, _) = self.base.reset_model(seed, self.p.reset_noise_scale, VelocityNoise::Uniform);
@@ -245,7 +245,7 @@ impl Env for Humanoid {
         }
         (self.obs(), info)
     }
-    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+    fn step_into(&mut self, action: &[f64], obs: &mut Vec<f64>) -> Result<StepOutcome, EnvError> {
         // The reward reads positions before and after the step as MuJoCo's data holds them.
         let before = self.mass_center();
         let stable = self.base.do_simulation(action)?;
@@ -254,7 +254,7 @@ impl Env for Humanoid {
         self.base.external_forces(&mut der);
         self.cfrc_ext.copy_from_slice(&der.cfrc_ext);
         drop(der);
-        Ok(crate::assemble_step(self, self.reward(before, action), stable))
+        Ok(crate::assemble_step(self, self.reward(before, action), stable, obs))
     }
     /// Evaluates with the mass centre of `prev_qpos` (what a step started from `set_state` sees).
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {

@@ -15,7 +15,7 @@
 //! `xml_file`, `frame_skip`, `default_camera_config` and `reset_noise_scale`, returns
 //! `info["reward_survive"]` (= the reward) from `step`, and an empty reset info (as v4).
 
-use crate::env::{BoxSpace, Env, EnvError, Info, Step};
+use crate::env::{BoxSpace, Env, EnvError, Info, StepOutcome};
 use crate::kwargs::Kwargs;
 use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
@@ -74,9 +74,10 @@ impl InvertedPendulum {
         &self.p
     }
 
+    /// Gymnasium: `not np.isfinite(obs).all() or np.abs(obs[1]) > 0.2`, with obs = (qpos, qvel).
     fn terminated(&self) -> bool {
-        let obs = self.obs();
-        !obs.iter().all(|x| x.is_finite()) || obs[1].abs() > MAX_POLE_ANGLE
+        let (q, v) = (&self.base.data.qpos, &self.base.data.qvel);
+        !q.iter().chain(v.iter()).all(|x| x.is_finite()) || q[1].abs() > MAX_POLE_ANGLE
     }
 }
 
@@ -87,8 +88,9 @@ impl Env for InvertedPendulum {
         BoxSpace::unbounded(self.base.model.nq + self.base.model.nv)
     }
 
-    fn obs(&self) -> Vec<f64> {
-        self.base.data.qpos.iter().chain(self.base.data.qvel.iter()).copied().collect()
+    fn write_obs(&self, o: &mut Vec<f64>) {
+        o.clear();
+        o.extend(self.base.data.qpos.iter().chain(self.base.data.qvel.iter()));
     }
 
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
@@ -96,9 +98,9 @@ impl Env for InvertedPendulum {
         (self.obs(), Info::default())
     }
 
-    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+    fn step_into(&mut self, action: &[f64], obs: &mut Vec<f64>) -> Result<StepOutcome, EnvError> {
         let stable = self.base.do_simulation(action)?;
-        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable))
+        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable, obs))
     }
 
     fn evaluate(&self, _prev_qpos: &[f64], _action: &[f64]) -> (f64, bool, Info) {

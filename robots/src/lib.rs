@@ -19,7 +19,7 @@ pub mod trace;
 pub mod vec_env;
 pub mod walker2d;
 
-pub use env::{BoxSpace, Env, EnvError, EpisodeState, Info, ObsBlock, RngState, Step};
+pub use env::{BoxSpace, Env, EnvError, EpisodeState, Info, ObsBlock, RngState, Step, StepOutcome};
 pub use vec_env::{VecEnv, VecEnvBuilder, VecEnvState};
 
 use std::sync::Arc;
@@ -132,19 +132,25 @@ pub fn actuator_space(m: &sim::Model) -> BoxSpace {
     BoxSpace { low, high }
 }
 
-/// The common tail of every task's `step`: evaluate the new state against `prev_qpos`, then
+/// The common tail of every task's `step_into`: evaluate the new state against `prev_qpos`, then
 /// [`assemble_step`].
-pub fn finish_step(env: &dyn Env, prev_qpos: &[f64], action: &[f64], stable: bool) -> Step {
-    assemble_step(env, env.evaluate(prev_qpos, action), stable)
+pub fn finish_step(env: &dyn Env, prev_qpos: &[f64], action: &[f64], stable: bool, obs: &mut Vec<f64>) -> StepOutcome {
+    assemble_step(env, env.evaluate(prev_qpos, action), stable, obs)
 }
 
-/// A step's result from its (reward, terminated, info), or, if the simulation became unstable
-/// (state rolled back by [`mujoco_env::MujocoEnv::do_simulation`]), the episode's end with zero
-/// reward and `info.unstable` set.
-pub fn assemble_step(env: &dyn Env, (reward, terminated, mut info): (f64, bool, Info), stable: bool) -> Step {
+/// A step's outcome from its (reward, terminated, info), with the observation written into `obs`;
+/// or, if the simulation became unstable (state rolled back by
+/// [`mujoco_env::MujocoEnv::do_simulation`]), the episode's end with zero reward and
+/// `info.unstable` set.
+pub fn assemble_step(
+    env: &dyn Env,
+    (reward, terminated, mut info): (f64, bool, Info),
+    stable: bool,
+    obs: &mut Vec<f64>,
+) -> StepOutcome {
     info.unstable = !stable;
-    Step {
-        obs: env.obs(),
+    env.write_obs(obs);
+    StepOutcome {
         reward: if stable { reward } else { 0.0 },
         terminated: terminated || !stable,
         truncated: env.truncated(),

@@ -16,7 +16,7 @@
 //! term `reward_forward`, returns `x_position`, `y_position` and `distance_from_origin` from reset,
 //! and takes `xml_file`, `frame_skip` and `default_camera_config`.
 
-use crate::env::{BoxSpace, Env, EnvError, Info, Step};
+use crate::env::{BoxSpace, Env, EnvError, Info, StepOutcome};
 use crate::kwargs::Kwargs;
 use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
@@ -98,9 +98,10 @@ impl Env for Swimmer {
         BoxSpace::unbounded(self.base.model.nq + self.base.model.nv - self.skipped())
     }
 
-    fn obs(&self) -> Vec<f64> {
+    fn write_obs(&self, o: &mut Vec<f64>) {
         let (q, v) = (&self.base.data.qpos, &self.base.data.qvel);
-        q[self.skipped()..].iter().chain(v.iter()).copied().collect()
+        o.clear();
+        o.extend(q[self.skipped()..].iter().chain(v.iter()));
     }
 
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
@@ -112,9 +113,9 @@ impl Env for Swimmer {
         (self.obs(), info)
     }
 
-    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+    fn step_into(&mut self, action: &[f64], obs: &mut Vec<f64>) -> Result<StepOutcome, EnvError> {
         let stable = self.base.do_simulation(action)?;
-        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable))
+        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable, obs))
     }
 
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {

@@ -58,6 +58,9 @@ enum Pool {
 /// One instance and its running episode statistics.
 struct Instance {
     env: Box<dyn Env>,
+    /// The step's observation, before it is copied into the batch (room for obs_dim: no
+    /// allocation per step).
+    obs: Vec<f64>,
     /// Sum of rewards and number of steps of the current episode.
     ep_return: f64,
     ep_length: usize,
@@ -198,7 +201,10 @@ impl VecEnv {
         }
         Ok(VecEnv {
             id,
-            instances: envs.into_iter().map(|env| Instance { env, ep_return: 0.0, ep_length: 0 }).collect(),
+            instances: envs
+                .into_iter()
+                .map(|env| Instance { env, obs: Vec::with_capacity(obs_dim), ep_return: 0.0, ep_length: 0 })
+                .collect(),
             pool,
             observation_space,
             action_space,
@@ -502,14 +508,14 @@ fn reset_one(
 fn step_one(
     (inst, action, obs, final_obs, reward, terminated, truncated, info, final_return, final_length): StepItem<'_>,
 ) -> Result<usize, EnvError> {
-    let s = inst.env.step(action)?;
+    let s = inst.env.step_into(action, &mut inst.obs)?;
     *reward = s.reward;
     *terminated = s.terminated;
     *truncated = s.truncated;
     *info = s.info;
     inst.ep_return += s.reward;
     inst.ep_length += 1;
-    copy_obs(final_obs, &s.obs, &*inst.env);
+    copy_obs(final_obs, &inst.obs, &*inst.env);
     if s.terminated || s.truncated {
         *final_return = inst.ep_return;
         *final_length = inst.ep_length;

@@ -19,7 +19,7 @@
 //! `walker2d_v5.xml` (the default) or `walker2d.xml` (v4's model; both ship with Gymnasium and are
 //! built in here), or a `.urdf` with its `.toml` sidecar beside it.
 
-use crate::env::{BoxSpace, Env, EnvError, Info, Step};
+use crate::env::{BoxSpace, Env, EnvError, Info, StepOutcome};
 use crate::kwargs::Kwargs;
 use crate::mujoco_env::{MujocoEnv, VelocityNoise};
 use crate::{load_model, Version};
@@ -132,10 +132,11 @@ impl Env for Walker2d {
         )
     }
 
-    fn obs(&self) -> Vec<f64> {
+    fn write_obs(&self, o: &mut Vec<f64>) {
         let (q, v) = (&self.base.data.qpos, &self.base.data.qvel);
         let skip = usize::from(self.p.exclude_current_positions_from_observation);
-        q[skip..].iter().copied().chain(v.iter().map(|x| x.clamp(-10.0, 10.0))).collect()
+        o.clear();
+        o.extend(q[skip..].iter().copied().chain(v.iter().map(|x| x.clamp(-10.0, 10.0))));
     }
 
     fn reset(&mut self, seed: Option<u64>) -> (Vec<f64>, Info) {
@@ -147,9 +148,9 @@ impl Env for Walker2d {
         (self.obs(), info)
     }
 
-    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+    fn step_into(&mut self, action: &[f64], obs: &mut Vec<f64>) -> Result<StepOutcome, EnvError> {
         let stable = self.base.do_simulation(action)?;
-        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable))
+        Ok(crate::finish_step(self, self.base.qpos_before_step(), action, stable, obs))
     }
 
     fn evaluate(&self, prev_qpos: &[f64], action: &[f64]) -> (f64, bool, Info) {

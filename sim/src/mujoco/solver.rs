@@ -119,7 +119,10 @@ pub fn solve(m: &Model, d: &mut Data) {
                 }
             }
         }
-        s.breaks.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        // Not `sort_by`: past 20 elements the stable sort allocates a scratch buffer per call
+        // (Ant and Humanoid have more rows). Equal breakpoints are equal numbers, so both sorts
+        // give the same sequence.
+        s.breaks.sort_unstable_by(|a, b| a.partial_cmp(b).unwrap());
         let mut lo = 0.0;
         let mut alpha = 0.0;
         let mut found_in = 0;
