@@ -322,7 +322,11 @@ fn draw_on<DB: DrawingBackend>(
                 XAxis::Steps => format!("{v:.0}"),
                 XAxis::Wall => format!("{v:.2}"),
             })
-            .y_label_formatter(&|v| if (y1 - y0).abs() >= 25.0 { format!("{v:.0}") } else { format!("{v:.3}") })
+            .y_label_formatter(&|v| match (y1 - y0).abs() {
+                s if s >= 20.0 => format!("{v:.0}"),
+                s if s >= 2.0 => format!("{v:.1}"),
+                _ => format!("{v:.3}"),
+            })
             .light_line_style(RGBColor(238, 238, 238))
             .bold_line_style(RGBColor(215, 215, 215))
             .label_style(("sans-serif", 13))
