@@ -273,9 +273,10 @@ fn y_range(curves: &[&Curve]) -> (f64, f64) {
         curves.iter().flat_map(|c| f(c).iter().copied()).filter(|v| v.is_finite()).fold(init, pick)
     };
     let (m0, m1) = (fold(|c| &c.mean, f64::INFINITY, f64::min), fold(|c| &c.mean, f64::NEG_INFINITY, f64::max));
-    let reach = (m1 - m0) * 0.25;
+    // Flat means (InvertedPendulum at 1000 on every seed) leave nothing to cut the band to.
+    let reach = if m1 > m0 { (m1 - m0) * 0.25 } else { f64::INFINITY };
     let (y0, y1) = (fold(|c| &c.lo, m0, f64::min).max(m0 - reach), fold(|c| &c.hi, m1, f64::max).min(m1 + reach));
-    let pad = ((y1 - y0) * 0.05).max(1e-9);
+    let pad = if y1 > y0 { (y1 - y0) * 0.05 } else { y0.abs().max(1.0) * 0.05 };
     (y0 - pad, y1 + pad)
 }
 
@@ -405,6 +406,10 @@ mod tests {
         let close = |(a, b): (f64, f64), (c, d): (f64, f64)| (a - c).abs() < 1e-9 && (b - d).abs() < 1e-9;
         assert!(close(y_range(&[&narrow]), (-100.0 - 60.0, 1100.0 + 60.0)), "{:?}", y_range(&[&narrow]));
         assert!(close(y_range(&[&wide]), (-250.0 - 75.0, 1250.0 + 75.0)), "{:?}", y_range(&[&wide]));
+        // Flat means: the band whole; flat and bandless: 5% of the value either way.
+        let (flat, flat_band) = (curve(&[1000.0, 1000.0], 0.0), curve(&[1000.0, 1000.0], 10.0));
+        assert!(close(y_range(&[&flat]), (950.0, 1050.0)), "{:?}", y_range(&[&flat]));
+        assert!(close(y_range(&[&flat_band]), (990.0 - 1.0, 1010.0 + 1.0)), "{:?}", y_range(&[&flat_band]));
     }
 
     /// A run on rapier is its own curve; the default physics, named or not, is not marked.
