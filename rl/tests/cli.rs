@@ -146,6 +146,23 @@ fn bench_sim_prints_one_json_line() {
     assert!(!o.status.success());
 }
 
+/// `--seed` gives a soak's pieces their own random-action streams: the same seed repeats its
+/// episodes, another seed's episodes end elsewhere.
+#[test]
+fn bench_sim_seed_picks_the_random_stream() {
+    let episodes = |seed: &str| {
+        let o = rl(&["bench", "sim", "--env", "InvertedPendulum-v4", "--steps", "3000", "--seed", seed, "--json"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(v["seed"].as_u64(), Some(seed.parse().unwrap()));
+        v["resets"].as_u64().unwrap()
+    };
+    let (a, b) = (episodes("0"), episodes("0"));
+    assert_eq!(a, b, "one seed, two runs");
+    let others: Vec<u64> = ["1", "2", "3"].into_iter().map(episodes).collect();
+    assert!(others.iter().any(|&n| n != a), "seeds 1-3 end their episodes as seed 0 does: {a} {others:?}");
+}
+
 /// Bad input to every subcommand (README, "Bad input"): a non-zero exit without a panic, a
 /// message naming the file, field, flag or id at fault, and no run directory left behind.
 #[test]

@@ -28,6 +28,10 @@ pub enum BenchCmd {
         /// Env keyword parameters (a JSON object), e.g. '{"physics": "rapier"}'.
         #[arg(long, default_value = "{}")]
         kwargs: String,
+        /// Seed of the resets and the random actions: a long soak can run as pieces with
+        /// different seeds, each a fresh random-action stream.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
         #[arg(long)]
         json: bool,
     },
@@ -76,8 +80,9 @@ pub enum BenchCmd {
 
 pub fn run(cmd: BenchCmd) -> Result<()> {
     match cmd {
-        BenchCmd::Sim { env, steps, envs, threads, kwargs, json } => {
-            sim(&env, &rl::util::parse_kwargs(&kwargs).context("--kwargs")?, steps, envs, threads, json)
+        BenchCmd::Sim { env, steps, envs, threads, kwargs, seed, json } => {
+            let kwargs = rl::util::parse_kwargs(&kwargs).context("--kwargs")?;
+            sim(&env, &kwargs, SimRun { steps, envs, threads, seed }, json)
         }
         BenchCmd::Nn { threads, json } => {
             let t = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -336,24 +341,26 @@ fn update_on_policy(
     Ok(())
 }
 
-fn sim(
-    id: &str,
-    kwargs: &serde_json::Map<String, serde_json::Value>,
+/// The size and seed of one `rl bench sim` run.
+struct SimRun {
     steps: usize,
-    k: usize,
+    envs: usize,
     threads: usize,
-    as_json: bool,
-) -> Result<()> {
+    seed: u64,
+}
+
+fn sim(id: &str, kwargs: &serde_json::Map<String, serde_json::Value>, run: SimRun, as_json: bool) -> Result<()> {
+    let SimRun { steps, envs: k, threads, seed } = run;
     if k == 0 || threads == 0 || steps == 0 {
         bail!("--steps, --envs and --threads must be positive");
     }
     let pool = Arc::new(rayon::ThreadPoolBuilder::new().num_threads(threads).build()?);
     let rss0 = rss_bytes();
     let mut venv = robots::VecEnv::builder(id).kwargs(kwargs.clone()).num_envs(k).pool(pool.clone()).build()?;
-    venv.reset(Some(0));
+    venv.reset(Some(seed));
     let rss_per_env = rss0.zip(rss_bytes()).map(|(a, b)| b.saturating_sub(a) as f64 / k as f64);
     let space = venv.action_space().clone();
-    let mut rng = rl::util::rng(1000);
+    let mut rng = rl::util::rng(seed.wrapping_add(1000));
     let mut actions = vec![0.0; k * space.dim()];
     let per = steps.div_ceil(k);
     // The loop runs on one of the pool's threads, as a learner's would: that thread takes a
@@ -377,7 +384,7 @@ fn sim(
     if as_json {
         println!(
             "{}",
-            json!({"env": id, "kwargs": kwargs, "env_steps_per_s": sps, "steps": total, "envs": k, "threads": threads, "seconds": secs, "resets": resets, "rss_bytes_per_env": rss_per_env, "unstable": unstable})
+            json!({"env": id, "kwargs": kwargs, "env_steps_per_s": sps, "steps": total, "envs": k, "threads": threads, "seed": seed, "seconds": secs, "resets": resets, "rss_bytes_per_env": rss_per_env, "unstable": unstable})
         );
     } else {
         let rss = rss_per_env.map_or(String::new(), |b| format!(", {:.0} KiB RSS per env", b / 1024.0));
