@@ -94,7 +94,7 @@ fn otr_label(otr: &toml::Value) -> String {
     if let Ok(toml::Value::Table(preset)) = crate::config::otr_variant(variant.unwrap_or("paper")) {
         for (k, want) in &preset {
             match otr.get(k) {
-                Some(got) if !same_value(got, want) => parts.push(format!("{k}={got}")),
+                Some(got) if !same_value(got, want) => parts.push(format!("{k}={}", show_value(got))),
                 _ => {}
             }
         }
@@ -103,6 +103,22 @@ fn otr_label(otr: &toml::Value) -> String {
         "otr".into()
     } else {
         format!("otr [{}]", parts.join(", "))
+    }
+}
+
+/// A TOML value as a label shows it: a float that is an f32 widened (the config's f32 keys are
+/// written out so: 0.009999999776482582) in the f32's shortest form (0.01).
+pub(crate) fn show_value(v: &toml::Value) -> String {
+    match v.as_float() {
+        Some(x) if (x as f32) as f64 == x && x.is_finite() => {
+            let short = (x as f32).to_string();
+            if short.contains('.') {
+                short
+            } else {
+                format!("{short}.0")
+            }
+        }
+        _ => v.to_string(),
     }
 }
 
@@ -383,6 +399,9 @@ mod tests {
         assert_eq!(otr_label(&cfg("seed=2")), "otr [tr]");
         assert_eq!(otr_label(&cfg("otr.entropy=none")), "otr [tr, entropy=\"none\"]");
         assert_eq!(otr_label(&cfg("otr.variant=paper")), "otr [paper]");
+        // f32 keys are written widened (0.009999999776482582): the label shows them short.
+        assert_eq!(otr_label(&cfg("otr.max_kl=0.01")), "otr [tr, max_kl=0.01]");
+        assert_eq!(otr_label(&cfg("otr.max_kl=0")), "otr [tr, max_kl=0.0]");
         assert_eq!(otr_label(&toml::from_str("gamma = 0.99").unwrap()), "otr");
         // Before the variants: the paper's reading, with the keys the run set otherwise.
         let old: toml::Value = toml::from_str("n_action_samples = 50\nlog_std = \"fixed\"").unwrap();

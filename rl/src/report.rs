@@ -125,7 +125,7 @@ fn config_diff(dir: &Path) -> Result<Vec<String>> {
                 let b = base.get(k).and_then(|b| b.as_table()).unwrap_or(&empty);
                 for (kk, vv) in t {
                     if b.get(kk).is_none_or(|bv| !plot::same_value(vv, bv)) {
-                        out.push(format!("{k}.{kk} = {vv}"));
+                        out.push(format!("{k}.{kk} = {}", plot::show_value(vv)));
                     }
                 }
             }
@@ -133,7 +133,7 @@ fn config_diff(dir: &Path) -> Result<Vec<String>> {
             _ if k == "algo" || k == "env" => {}
             _ => {
                 if base.get(k).is_none_or(|bv| !plot::same_value(v, bv)) {
-                    out.push(format!("{k} = {v}"));
+                    out.push(format!("{k} = {}", plot::show_value(v)));
                 }
             }
         }
