@@ -73,9 +73,17 @@ pub const OTR_VARIANTS: &str = include_str!("otr_variants.toml");
 /// The `[otr]` keys of the preset `name`.
 pub(crate) fn otr_variant(name: &str) -> Result<toml::Value> {
     let all: toml::Table = toml::from_str(OTR_VARIANTS).expect("the embedded otr variants parse");
-    match all.get(name) {
-        Some(v) => Ok(v.clone()),
-        None => bail!("otr.variant '{name}' is not one of: {}", all.keys().cloned().collect::<Vec<_>>().join(", ")),
+    let Some(toml::Value::Table(own)) = all.get(name) else {
+        bail!("otr.variant '{name}' is not one of: {}", all.keys().cloned().collect::<Vec<_>>().join(", "));
+    };
+    let mut own = own.clone();
+    match own.remove("base") {
+        Some(toml::Value::String(base)) => {
+            let mut v = otr_variant(&base)?;
+            merge(&mut v, toml::Value::Table(own));
+            Ok(v)
+        }
+        _ => Ok(toml::Value::Table(own)),
     }
 }
 
