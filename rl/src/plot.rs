@@ -258,6 +258,14 @@ const COLORS: [(u8, u8, u8); 10] = [
     (23, 190, 207),
 ];
 
+/// Whether the `i`th curve of a panel is dashed: the colours repeat after ten curves, and every
+/// other round of them is drawn dashed so that no two curves of a panel look the same.
+fn dashed(i: usize) -> bool {
+    (i / COLORS.len()) % 2 == 1
+}
+/// Dash length and gap, in pixels.
+const DASH: (u32, u32) = (7, 5);
+
 /// Draw `curves` of `metric` into `out` (.svg or .png): one panel per env, three to a row;
 /// `each` says the curves are single runs (the title says so).
 pub fn draw(curves: &[Curve], metric: &str, x_axis: XAxis, each: bool, out: &Path) -> Result<()> {
@@ -380,10 +388,16 @@ fn draw_on<DB: DrawingBackend>(
                         .collect();
                 chart.draw_series(std::iter::once(Polygon::new(band, color.mix(band_alpha).filled())))?;
             }
-            chart
-                .draw_series(LineSeries::new(c.x.iter().copied().zip(c.mean.iter().copied()), color.stroke_width(2)))?;
+            let points = c.x.iter().copied().zip(c.mean.iter().copied());
             let y = 6 + LEGEND_LINE as i32 * i as i32;
-            legend.draw(&PathElement::new(vec![(72, y + 8), (92, y + 8)], color.stroke_width(2)))?;
+            if dashed(i) {
+                chart.draw_series(DashedLineSeries::new(points, DASH.0, DASH.1, color.stroke_width(2)))?;
+                legend.draw(&PathElement::new(vec![(72, y + 8), (78, y + 8)], color.stroke_width(2)))?;
+                legend.draw(&PathElement::new(vec![(84, y + 8), (92, y + 8)], color.stroke_width(2)))?;
+            } else {
+                chart.draw_series(LineSeries::new(points, color.stroke_width(2)))?;
+                legend.draw(&PathElement::new(vec![(72, y + 8), (92, y + 8)], color.stroke_width(2)))?;
+            }
             legend.draw(&Text::new(format!("{} (n = {})", c.label, c.seeds), (98, y), ("sans-serif", 13)))?;
         }
     }

@@ -92,6 +92,30 @@ fn curves_pass_through_the_means_and_bands_mark_several_seeds() {
     assert_eq!((w, h), (rl::plot::PANEL.0, rl::plot::PANEL.1 + legend + 30), "one panel, its legend and the title");
 }
 
+/// Past ten groups the colours come round again, dashed: the eleventh group has the first's
+/// colour and is drawn in dashes (short pieces), not as one line.
+#[test]
+fn the_eleventh_group_repeats_a_colour_dashed() {
+    let dirs: Vec<PathBuf> = (0..11)
+        .map(|k| fake_run(&format!("g{k:02}-s1"), "Toy-v0", &format!("g{k:02}"), &[0.0, 100.0 + k as f64, 50.0, 300.0]))
+        .collect();
+    let out = tmp("out11").join("curves.svg");
+    let mut args: Vec<&str> = vec!["plot"];
+    args.extend(dirs.iter().map(|d| d.to_str().unwrap()));
+    args.extend(["--out", out.to_str().unwrap()]);
+    let r = rl(&args);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let svg = std::fs::read_to_string(&out).unwrap();
+    let lines = polylines(&svg);
+    // A solid line has the runs' four points; a dash has two, or three where it turns a corner.
+    let solid: Vec<_> = lines.iter().filter(|l| l.1.len() == 4).collect();
+    assert_eq!(solid.len(), 10, "ten solid lines; the eleventh is dashed");
+    assert_eq!(solid.iter().filter(|l| l.0 == "#1f77b4").count(), 1, "the first group's line");
+    let dashes =
+        svg.split("<polyline").skip(1).filter(|p| p.to_ascii_lowercase().contains("stroke=\"#1f77b4\"")).count();
+    assert!(dashes > 10, "the eleventh group's dashes and legend in the first colour: {dashes} pieces");
+}
+
 #[test]
 fn bad_input_names_the_file_or_column() {
     let good = fake_run("good", "Toy-v0", "sac", &[1.0, 2.0]);
