@@ -294,7 +294,7 @@ mod tests {
     }
 
     /// The embedded `[otr]` is the preset it names, key for key, and the paper's variant differs
-    /// from it in what README says (bounded steps, the entropy term, the inward clamp, N).
+    /// from it in what README says (the entropy term, the inward clamp, N).
     #[test]
     fn default_otr_is_its_named_preset() {
         let d = TrainConfig::default_config();
@@ -305,8 +305,8 @@ mod tests {
             (p.otr.max_kl, p.otr.entropy.as_str(), p.otr.clamp_inward, p.otr.n_action_samples),
             (0.0, "none", false, 50)
         );
-        assert_eq!((d.otr.variant.as_str(), d.otr.entropy.as_str(), d.otr.clamp_inward), ("tr", "auto", true));
-        assert!(d.otr.max_kl > 0.0 && d.otr.max_kl_spread > 0.0);
+        assert_eq!((d.otr.variant.as_str(), d.otr.entropy.as_str(), d.otr.clamp_inward), ("ent", "auto", true));
+        assert_eq!((d.otr.max_kl, d.otr.max_kl_spread, d.otr.n_action_samples), (0.0, 0.0, 20));
     }
 
     /// `ent` is `tr` without its two KL bounds and nothing else: the study's comparison of the

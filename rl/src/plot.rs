@@ -430,14 +430,15 @@ mod tests {
                 .unwrap();
             toml::from_str::<toml::Value>(&c.to_toml()).unwrap()["otr"].clone()
         };
-        assert_eq!(otr_label(&cfg("seed=2")), "otr [tr]");
-        assert_eq!(otr_label(&cfg("otr.entropy=none")), "otr [tr, entropy=\"none\"]");
+        assert_eq!(otr_label(&cfg("seed=2")), "otr [ent]");
+        assert_eq!(otr_label(&cfg("otr.variant=tr otr.entropy=none")), "otr [tr, entropy=\"none\"]");
         assert_eq!(otr_label(&cfg("otr.variant=paper")), "otr [paper]");
         // f32 keys are written widened (0.009999999776482582): the label shows them short.
-        assert_eq!(otr_label(&cfg("otr.max_kl=0.01")), "otr [tr, max_kl=0.01]");
-        assert_eq!(otr_label(&cfg("otr.max_kl=0")), "otr [tr, max_kl=0.0]");
-        // tr without both bounds is the `ent` preset, and is labelled so.
-        assert_eq!(otr_label(&cfg("otr.max_kl=0 otr.max_kl_spread=0")), "otr [ent]");
+        assert_eq!(otr_label(&cfg("otr.variant=tr otr.max_kl=0.01")), "otr [tr, max_kl=0.01]");
+        assert_eq!(otr_label(&cfg("otr.variant=tr otr.max_kl=0")), "otr [tr, max_kl=0.0]");
+        // tr without both bounds is the `ent` preset, and is labelled so; ent with both is `tr`.
+        assert_eq!(otr_label(&cfg("otr.variant=tr otr.max_kl=0 otr.max_kl_spread=0")), "otr [ent]");
+        assert_eq!(otr_label(&cfg("otr.max_kl=0.001 otr.max_kl_spread=0.0001")), "otr [tr]");
         assert_eq!(otr_label(&cfg("otr.variant=ent")), "otr [ent]");
         assert_eq!(otr_label(&cfg("otr.variant=ent otr.entropy=none")), "otr [ent, entropy=\"none\"]");
         assert_eq!(otr_label(&toml::from_str("gamma = 0.99").unwrap()), "otr");

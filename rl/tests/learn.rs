@@ -2,13 +2,13 @@
 //! InvertedPendulum-v4 on seeds 1 and 2, within a budget of env steps per algorithm
 //! (`start_steps` 1000; evaluation every 1000 steps over 10 deterministic episodes; the run stops
 //! at the first evaluation >= 900), and the run directory has its files. otr runs its default
-//! configuration (the `tr` variant, 256x256 networks); the baselines and trust-pcl run their
+//! configuration (the `ent` variant, 256x256 networks); the baselines and trust-pcl run their
 //! defaults with 64x64 networks: the update is the same code at any width, and at 256x256 they
 //! cost ~10x more per step (sac, td3 and ddpg took ~1000 of learn.rs's ~1100 s on a Zen 1 with
 //! them), while otr's learning test is the one issue 14 asks for as configured.
 //! Each budget is about 1.5x the steps the slower seed needed when it was set (in the test's
-//! comment; measured 2026-12-18 on an AMD EPYC Zen 3, family 25 model 1), so a broken algorithm
-//! fails while chaos between CPUs does not.
+//! comment; measured 2026-12-18, otr's 2026-12-20, on an AMD EPYC Zen 3, family 25 model 1), so
+//! a broken algorithm fails while chaos between CPUs does not.
 //! One learner thread each: the harness runs tests side by side, one per core.
 //! Each test prints the step it solved at and its wall time (`-- --nocapture`).
 
@@ -83,15 +83,16 @@ fn trust_pcl_learns_inverted_pendulum_seed_2() {
     learns_with("trust-pcl", 2, 210_000, &small("trust-pcl"));
 }
 
-// otr's default (the `tr` variant, 256x256): solved at 7k / 8k steps.
+// otr's default (the `ent` variant, 256x256): solved at 3k / 10k steps (the `tr` variant, the
+// default before 2026-12-20: 7k / 8k).
 #[test]
 fn otr_learns_inverted_pendulum_seed_1() {
-    learns("otr", 1, 12_000);
+    learns("otr", 1, 15_000);
 }
 
 #[test]
 fn otr_learns_inverted_pendulum_seed_2() {
-    learns("otr", 2, 12_000);
+    learns("otr", 2, 15_000);
 }
 
 // ddpg (Spinning Up's defaults, 64x64): solved at 16k / 17k steps.
