@@ -6,6 +6,7 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -258,13 +259,13 @@ const COLORS: [(u8, u8, u8); 10] = [
     (23, 190, 207),
 ];
 
-/// Whether the `i`th curve of a panel is dashed: the colours repeat after ten curves, and every
-/// other round of them is drawn dashed so that no two curves of a panel look the same.
-fn dashed(i: usize) -> bool {
-    (i / COLORS.len()) % 2 == 1
+/// The dash (length, gap, in pixels) of the `i`th curve of a panel: the colours repeat after ten
+/// curves, so the first ten are solid (None) and each later round of them gets longer dashes,
+/// that no two curves of a panel look the same.
+fn dash(i: usize) -> Option<(u32, u32)> {
+    let round = (i / COLORS.len()) as u32;
+    (round > 0).then_some((4 * round, 4))
 }
-/// Dash length and gap, in pixels.
-const DASH: (u32, u32) = (7, 5);
 
 /// Draw `curves` of `metric` into `out` (.svg or .png): one panel per env, three to a row;
 /// `each` says the curves are single runs (the title says so).
@@ -390,13 +391,13 @@ fn draw_on<DB: DrawingBackend>(
             }
             let points = c.x.iter().copied().zip(c.mean.iter().copied());
             let y = 6 + LEGEND_LINE as i32 * i as i32;
-            if dashed(i) {
-                chart.draw_series(DashedLineSeries::new(points, DASH.0, DASH.1, color.stroke_width(2)))?;
-                legend.draw(&PathElement::new(vec![(72, y + 8), (78, y + 8)], color.stroke_width(2)))?;
-                legend.draw(&PathElement::new(vec![(84, y + 8), (92, y + 8)], color.stroke_width(2)))?;
+            let sample = [(72, y + 8), (92, y + 8)];
+            if let Some((len, gap)) = dash(i) {
+                chart.draw_series(DashedLineSeries::new(points, len, gap, color.stroke_width(2)))?;
+                legend.draw(&DashedPathElement::new(sample, len, gap, color.stroke_width(2)))?;
             } else {
                 chart.draw_series(LineSeries::new(points, color.stroke_width(2)))?;
-                legend.draw(&PathElement::new(vec![(72, y + 8), (92, y + 8)], color.stroke_width(2)))?;
+                legend.draw(&PathElement::new(sample.to_vec(), color.stroke_width(2)))?;
             }
             legend.draw(&Text::new(format!("{} (n = {})", c.label, c.seeds), (98, y), ("sans-serif", 13)))?;
         }
@@ -468,6 +469,13 @@ mod tests {
         let (flat, flat_band) = (curve(&[1000.0, 1000.0], 0.0), curve(&[1000.0, 1000.0], 10.0));
         assert!(close(y_range(&[&flat]), (950.0, 1050.0)), "{:?}", y_range(&[&flat]));
         assert!(close(y_range(&[&flat_band]), (990.0 - 1.0, 1010.0 + 1.0)), "{:?}", y_range(&[&flat_band]));
+    }
+
+    /// The first ten curves are solid, each later round of ten dashed unlike the round before.
+    #[test]
+    fn every_round_of_the_palette_has_its_own_dash() {
+        assert_eq!((dash(0), dash(9)), (None, None));
+        assert_eq!((dash(10), dash(19), dash(20)), (Some((4, 4)), Some((4, 4)), Some((8, 4))));
     }
 
     /// A run on rapier is its own curve; the default physics, named or not, is not marked.
