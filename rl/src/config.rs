@@ -46,6 +46,13 @@ pub struct TrainConfig {
     /// Stop as soon as an evaluation's mean return reaches this (none: run all steps).
     #[serde(default)]
     pub stop_at_return: Option<f64>,
+    /// Off-policy runs: the Polyak factor beta of a running average of the policy's network,
+    /// `avg = beta * avg + (1 - beta) * theta` after every gradient step. The average is evaluated
+    /// beside the policy at every evaluation (metrics.csv `eval_avg_mean`, `eval_avg_std`) and
+    /// exported as `policy_avg.safetensors`; it never acts or learns. 0 keeps none (and a run
+    /// whose config.toml predates the key).
+    #[serde(default)]
+    pub policy_average: f64,
     #[serde(default)]
     pub otr: OtrConfig,
     #[serde(default)]
@@ -182,6 +189,9 @@ impl TrainConfig {
         }
         if self.update_every == 0 {
             bail!("update_every must be positive");
+        }
+        if !(0.0..1.0).contains(&self.policy_average) {
+            bail!("policy_average must lie in [0, 1) (0: no average), not {}", self.policy_average);
         }
         otr_variant(&self.otr.variant)?;
         if self.buffer_size < self.envs {

@@ -27,6 +27,8 @@ pub struct Run {
     pub env: String,
     /// The curve it belongs to: the algorithm, with otr's variant in brackets where named.
     pub label: String,
+    /// The run's seed (config.toml's `seed`; None where it has none).
+    pub seed: Option<u64>,
     pub steps: Vec<usize>,
     pub wall_s: Vec<f64>,
     pub values: Vec<f64>,
@@ -58,7 +60,8 @@ impl Run {
                 .ok_or_else(|| anyhow!("{}: no column {name:?} (columns: {})", csv_path.display(), header.join(", ")))
         };
         let (c_step, c_wall, c_metric) = (col("step")?, col("wall_s")?, col(metric)?);
-        let mut run = Run { dir: dir.to_path_buf(), env, label, steps: vec![], wall_s: vec![], values: vec![] };
+        let seed = cfg.get("seed").and_then(|v| v.as_integer()).and_then(|s| u64::try_from(s).ok());
+        let mut run = Run { dir: dir.to_path_buf(), env, label, seed, steps: vec![], wall_s: vec![], values: vec![] };
         for (i, line) in lines.enumerate() {
             let f: Vec<&str> = line.split(',').collect();
             let num = |c: usize| -> Result<f64> {
@@ -174,6 +177,25 @@ pub fn t975(df: usize) -> f64 {
         1..=30 => T[df - 1],
         // Within 0.002 of the exact quantile beyond 30 degrees of freedom.
         _ => 1.96 + 2.4 / df as f64,
+    }
+}
+
+/// Count a seed once per curve: where runs of one env and label share a seed (a 50k screen and
+/// the 300k run of that seed, or one seed run on two machines), the one that reached the most
+/// steps (the first in path order on a tie) stays in the curve and every other gets its
+/// directory's name in its label, a curve of its own. A mean over "seeds" that holds one seed
+/// twice would be narrower than the seeds allow and lean to that seed.
+pub fn keep_seeds_apart(runs: &mut [&mut Run]) {
+    let mut order: Vec<usize> = (0..runs.len()).collect();
+    order.sort_by_key(|&i| (std::cmp::Reverse(runs[i].steps.last().copied().unwrap_or(0)), runs[i].dir.clone()));
+    let mut seen = std::collections::HashSet::new();
+    for i in order {
+        let r = &mut *runs[i];
+        let Some(seed) = r.seed else { continue };
+        if !seen.insert((r.env.clone(), r.label.clone(), seed)) {
+            let name = r.dir.file_name().map_or_else(|| r.dir.display().to_string(), |n| n.to_string_lossy().into());
+            r.label = format!("{} {name}", r.label);
+        }
     }
 }
 
@@ -414,6 +436,7 @@ mod tests {
             dir: PathBuf::new(),
             env: env.into(),
             label: label.into(),
+            seed: None,
             steps: steps.to_vec(),
             wall_s: steps.iter().map(|&s| s as f64 / 100.0).collect(),
             values: values.to_vec(),
@@ -446,6 +469,34 @@ mod tests {
         // Before the variants: the paper's reading, with the keys the run set otherwise.
         let old: toml::Value = toml::from_str("n_action_samples = 50\nlog_std = \"fixed\"").unwrap();
         assert_eq!(otr_label(&old), "otr [log_std=\"fixed\"]");
+    }
+
+    /// Two runs of one seed in one curve are not two seeds: the longer stays, the other is
+    /// labelled with its directory; other seeds, other labels and other envs are left alone.
+    #[test]
+    fn a_seed_repeated_in_a_curve_gets_its_own() {
+        let at = |dir: &str, env: &str, seed: u64, last: usize| Run {
+            dir: PathBuf::from("results/e").join(dir),
+            seed: Some(seed),
+            ..run(env, "otr [ent]", &[last], &[1.0])
+        };
+        let mut runs = vec![
+            at("otr-ent-s1", "E", 1, 50_000),
+            at("otr-ent300-s1", "E", 1, 300_000),
+            at("otr-ent300-s2", "E", 2, 300_000),
+            at("otr-ent300z3-s1", "E", 1, 300_000),
+            at("other-s1", "F", 1, 50_000),
+        ];
+        keep_seeds_apart(&mut runs.iter_mut().collect::<Vec<_>>());
+        let labels: Vec<&str> = runs.iter().map(|r| r.label.as_str()).collect();
+        assert_eq!(
+            labels,
+            ["otr [ent] otr-ent-s1", "otr [ent]", "otr [ent]", "otr [ent] otr-ent300z3-s1", "otr [ent]"]
+        );
+        let curves = curves(&runs, XAxis::Steps, false);
+        let e: Vec<(&str, usize)> =
+            curves.iter().filter(|c| c.env == "E").map(|c| (c.label.as_str(), c.seeds)).collect();
+        assert_eq!(e, [("otr [ent]", 2), ("otr [ent] otr-ent-s1", 1), ("otr [ent] otr-ent300z3-s1", 1)]);
     }
 
     /// The y range follows the means: a band inside a quarter of their range is shown whole, a

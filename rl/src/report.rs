@@ -4,7 +4,8 @@
 //! of one env that sit in one directory. Where an env's runs sit in several directories (a 3-seed
 //! study in `hopper-v4/`, a pair for another purpose in `sim-to-sim/hopper-v4/`), the runs outside
 //! the directory holding most of them get the directory in their label (`td3 [sim-to-sim/hopper-v4]`),
-//! so that two studies' seed 1 are never averaged as two seeds. Per env the page has the
+//! so that two studies' seed 1 are never averaged as two seeds; within a study a seed run twice
+//! is counted once ([`plot::keep_seeds_apart`]). Per env the page has the
 //! learning curves (`rl plot`'s figure, `DIR/<env>.png`), a table of the evaluations (mean and 95%
 //! confidence interval over seeds, Student t, at fixed steps and at each run's end; the best
 //! evaluation; wall time; env steps per second) and each run's configuration where it differs from
@@ -345,6 +346,7 @@ pub fn write(root: &Path, out: &Path) -> Result<Summary> {
     let dirs = find_runs(root)?;
     let mut figs = dirs.iter().map(|d| RunFigures::of(d)).collect::<Result<Vec<_>>>()?;
     label_studies(root, &mut figs);
+    plot::keep_seeds_apart(&mut figs.iter_mut().map(|f| &mut f.run).collect::<Vec<_>>());
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut by_env: BTreeMap<&str, Vec<&RunFigures>> = BTreeMap::new();
     for f in &figs {

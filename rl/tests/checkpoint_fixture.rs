@@ -72,6 +72,34 @@ fn off_policy_fixture_loads_and_resumes() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A run whose checkpoint predates `policy_average` and whose config.toml is given the key
+/// resumes with an average started from the policy as the checkpoint left it, evaluates it and
+/// checkpoints it.
+#[test]
+fn off_policy_fixture_starts_an_average_on_resume() {
+    let dir = copy_of("otr-v1", "average");
+    let path = dir.join("config.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(!text.contains("policy_average"), "{text}");
+    std::fs::write(&path, text.replacen("\nseed = ", "\npolicy_average = 0.99\nseed = ", 1)).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_rl"))
+        .args(["train", "--resume", dir.to_str().unwrap(), "--steps", "800", "--quiet"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let at = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let last: Vec<&str> = csv.lines().last().unwrap().split(',').collect();
+    assert_eq!(last[0], "800", "{csv}");
+    let avg: f64 = last[at("eval_avg_mean")].parse().unwrap();
+    assert!(avg.is_finite(), "{csv}");
+    // The fixture's own row (step 400) has no average: NaN under today's header.
+    assert!(csv.lines().nth(1).unwrap().ends_with(",NaN,NaN,NaN"), "{csv}");
+    assert!(dir.join("policy_avg.safetensors").is_file() && dir.join("checkpoint/average.safetensors").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The same for an on-policy checkpoint (no replay buffer; an observation normaliser).
 #[test]
 fn on_policy_fixture_loads_and_resumes() {

@@ -16,10 +16,12 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-/// A run directory with `values` at steps 1000, 2000, ... (other columns arbitrary).
+/// A run directory with `values` at steps 1000, 2000, ... (other columns arbitrary), of the seed
+/// its name ends with (`sac-s2`: seed 2; 1 otherwise).
 fn fake_run(name: &str, env: &str, algo: &str, values: &[f64]) -> PathBuf {
     let d = tmp(name);
-    std::fs::write(d.join("config.toml"), format!("env = \"{env}\"\nalgo = \"{algo}\"\nseed = 1\n")).unwrap();
+    let seed: u64 = name.rsplit("-s").next().and_then(|s| s.parse().ok()).unwrap_or(1);
+    std::fs::write(d.join("config.toml"), format!("env = \"{env}\"\nalgo = \"{algo}\"\nseed = {seed}\n")).unwrap();
     let mut csv = String::from("step,wall_s,eval_mean,eval_std\n");
     for (i, v) in values.iter().enumerate() {
         csv.push_str(&format!("{},{},{v},0\n", (i + 1) * 1000, (i + 1) * 10));

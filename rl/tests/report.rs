@@ -38,6 +38,9 @@ fn report_tables_hold_the_runs_means_and_intervals() {
     fake_run(&r.join("deeper/more/ip"), "InvertedPendulum-v4", "sac", "", &[1000.0]);
     // Another study's sac seed 1 on Hopper: its own curve, not a third seed of the first study's.
     fake_run(&r.join("pairs/hopper/sac-s1"), "Hopper-v4", "sac", "seed = 1\n", &[1000.0, 1000.0, 1000.0]);
+    // A shorter run of sac's seed 1 in the same study (a screen): seed 1 counts once in sac's row,
+    // the screen is a row of its own.
+    fake_run(&r.join("hopper/sac-screen-s1"), "Hopper-v4", "sac", "seed = 1\n", &[500.0, 500.0]);
     let fixture = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/checkpoints/otr-v1/best.safetensors");
     std::fs::copy(fixture, r.join("deeper/more/ip/best.safetensors")).unwrap();
     let out = r.join("report");
@@ -51,6 +54,8 @@ fn report_tables_hold_the_runs_means_and_intervals() {
     assert_eq!(&cells[3..7], ["20 ± 127", "60 ± 127", "15k", "60 ± 127"], "at 10k, end, end step, best: {sac}");
     let pair = md.lines().find(|l| l.starts_with("| sac [pairs/hopper] | 1 |")).unwrap_or_else(|| panic!("{md}"));
     assert!(pair.starts_with("| sac [pairs/hopper] | 1 | 1000 | 1000 | 15k |"), "{pair}");
+    let screen = md.lines().find(|l| l.starts_with("| sac sac-screen-s1 | 1 |")).unwrap_or_else(|| panic!("{md}"));
+    assert!(screen.starts_with("| sac sac-screen-s1 | 1 | 500 | 500 | 10k |"), "{screen}");
     let td3 = md.lines().find(|l| l.starts_with("| td3 | 1 |")).unwrap();
     assert!(td3.starts_with("| td3 | 1 | 6 | 6 | 10k | 6 |"), "at 10k, at the end (10k), best: {td3}");
     assert!(md.contains("td3.policy_delay = 3"), "the departure from the default is listed: {md}");

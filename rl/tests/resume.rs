@@ -90,6 +90,44 @@ fn check(algo: &str) {
     let (a, b) = (load(&whole), load(&split));
     assert!(a.layers == b.layers, "{algo}: the resumed run's policy differs from the uninterrupted run's");
     assert_eq!((a.low, a.high), (b.low, b.high));
+    // The running average of the policy (the default's policy_average) resumes as exactly: the
+    // checkpoint keeps it, and it is an average, not the policy under another name.
+    let load_avg = |d: &Path| rl::format::ExportedPolicy::load(&d.join("policy_avg.safetensors")).unwrap();
+    let (avg_whole, avg_split) = (load_avg(&whole), load_avg(&split));
+    assert!(avg_whole.layers == avg_split.layers, "{algo}: the resumed run's average differs");
+    assert!(avg_whole.layers != a.layers, "{algo}: policy_avg.safetensors is the policy itself");
+    let avg_col = column(&whole, "eval_avg_mean");
+    assert!(avg_col.len() == 4 && avg_col.iter().all(|v| v.is_finite()), "{algo}: eval_avg_mean {avg_col:?}");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// The values of `name` in `dir`'s metrics.csv.
+fn column(dir: &Path, name: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let i = text.lines().next().unwrap().split(',').position(|h| h == name).unwrap_or_else(|| panic!("no {name}"));
+    text.lines().skip(1).map(|l| l.split(',').nth(i).unwrap().parse().unwrap()).collect()
+}
+
+/// `policy_average = 0` keeps no average: its columns are NaN and no policy_avg.safetensors is
+/// written.
+#[test]
+fn no_policy_average_writes_nan_and_no_file() {
+    let tmp = std::env::temp_dir().join(format!("rl-no-average-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let out = tmp.join("run");
+    let sets = "start_steps=200 update_after=200 eval_every=300 eval_episodes=2 sac.hidden=[16,16] \
+                sac.batch_size=16 policy_average=0";
+    let mut args = vec!["train", "--env", "InvertedPendulum-v4", "--algo", "sac", "--steps", "600", "--quiet"];
+    args.extend(["--out", out.to_str().unwrap()]);
+    args.extend(sets.split_whitespace().flat_map(|s| ["--set", s]));
+    ok(&args);
+    let avg = column(&out, "eval_avg_mean");
+    assert!(avg.len() == 2 && avg.iter().all(|v| v.is_nan()), "{avg:?}");
+    assert!(column(&out, "eval_mean").iter().all(|v| v.is_finite()));
+    assert!(out.join("policy.safetensors").is_file() && !out.join("policy_avg.safetensors").exists());
+    let bad = rl(&["train", "--env", "InvertedPendulum-v4", "--steps", "600", "--set", "policy_average=1", "--quiet"]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains("policy_average"), "{err}");
     let _ = std::fs::remove_dir_all(&tmp);
 }
 

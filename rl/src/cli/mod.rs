@@ -305,7 +305,10 @@ fn plot(
     metric: &str,
     each: bool,
 ) -> Result<()> {
-    let runs = dirs.iter().map(|d| rl::plot::Run::load(d, metric)).collect::<Result<Vec<_>>>()?;
+    let mut runs = dirs.iter().map(|d| rl::plot::Run::load(d, metric)).collect::<Result<Vec<_>>>()?;
+    if !each {
+        rl::plot::keep_seeds_apart(&mut runs.iter_mut().collect::<Vec<_>>());
+    }
     let curves = rl::plot::curves(&runs, x, each);
     rl::plot::draw(&curves, metric, x, each, out)?;
     let groups: Vec<String> = curves.iter().map(|c| format!("{} {} (n = {})", c.env, c.label, c.seeds)).collect();

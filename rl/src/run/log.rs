@@ -8,9 +8,11 @@ use std::path::Path;
 
 /// The columns of an off-policy run's `metrics.csv` (one row per evaluation): `q_loss` the
 /// critics' mean loss, `scale` otr's trust-region scale C or sac's alpha, `mean_q` the batch's
-/// mean Q (README, "metrics.csv").
+/// mean Q, `eval_avg_mean`/`eval_avg_std` the evaluation of the policy's running average
+/// (`policy_average`; NaN without one) (README, "metrics.csv").
 pub const CSV_HEADER: &str = "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,\
-train_return,bytes_per_transition,adv_max,adv_c_median,log_std_at_max,log_std_at_min,mu_abs,kl,entropy,alpha,step_frac,unstable";
+train_return,bytes_per_transition,adv_max,adv_c_median,log_std_at_max,log_std_at_min,mu_abs,kl,entropy,alpha,step_frac,unstable,\
+eval_avg_mean,eval_avg_std";
 
 /// The columns of an on-policy run's `metrics.csv`: where the off-policy header has the critic's
 /// quantities it has the value function's (`v_loss`, `mean_v`) and the policy update's KL.
@@ -41,6 +43,8 @@ pub struct MetricsRow {
     pub wall_s: f64,
     /// Evaluation mean and std of the return.
     pub eval: (f64, f64),
+    /// The same of the policy's running average, written last where the family has its columns.
+    pub eval_average: Option<(f64, f64)>,
     pub stats: UpdateStats,
     pub fps: f64,
     pub episodes: usize,
@@ -74,7 +78,11 @@ impl MetricsRow {
         for v in st.diag.values() {
             write!(w, ",{v:.6e}")?;
         }
-        writeln!(w, ",{}", self.unstable)
+        write!(w, ",{}", self.unstable)?;
+        if let Some((mean, std)) = self.eval_average {
+            write!(w, ",{mean:.4},{std:.4}")?;
+        }
+        writeln!(w)
     }
 }
 

@@ -87,8 +87,18 @@ pub trait Collect: Send {
     /// Mean and standard deviation of the return of `eval_episodes` deterministic episodes,
     /// instance i seeded `seed + i`.
     fn evaluate(&mut self, seed: u64) -> Result<(f64, f64)>;
+    /// The same evaluation of the running average of the policy (`policy_average`), for a family
+    /// whose metrics.csv has its columns (off-policy): NaN there when the run keeps no average.
+    /// None for the others.
+    fn evaluate_average(&mut self, _seed: u64) -> Result<Option<(f64, f64)>> {
+        Ok(None)
+    }
     /// The current policy in the export format.
     fn export(&self) -> ExportedPolicy;
+    /// The running average of the policy in the export format, where the run keeps one.
+    fn export_average(&self) -> Option<ExportedPolicy> {
+        None
+    }
     /// Memory of the replay buffer per stored transition (0 without one).
     fn bytes_per_transition(&self) -> f64;
     /// Write the learner (and buffer) into checkpoint directory `dir`; the rest of its state.
@@ -351,13 +361,18 @@ impl Trainer {
             if (step >= self.next_eval || step >= cfg.steps || stop_now) && self.last_eval_step != Some(step) {
                 let ev = self.collector.evaluate(dir::eval_seed(cfg.seed, step))?;
                 (self.last_eval, self.last_eval_step) = (Some(ev), Some(step));
+                let ev_average = self.collector.evaluate_average(dir::eval_seed(cfg.seed, step))?;
                 dir::save_policies(&self.out, &self.collector.export(), ev.0, &mut self.best_eval)?;
+                if let Some(avg) = self.collector.export_average() {
+                    avg.save(&self.out.join("policy_avg.safetensors"))?;
+                }
                 let (wall_s, fps) = log.clocks(step);
                 let tally = self.collector.tally();
                 let row = log::MetricsRow {
                     step,
                     wall_s,
                     eval: ev,
+                    eval_average: ev_average,
                     stats: self.stats,
                     fps,
                     episodes: tally.episodes,

@@ -1,13 +1,16 @@
 //! Off-policy collection (otr, sac, td3, ddpg): each vectorised env step stores its K
 //! transitions in the replay buffer, then the gradient steps due are taken on sampled batches.
-//! Uniform random actions for `start_steps`, the learner's exploring actions after.
+//! Uniform random actions for `start_steps`, the learner's exploring actions after. Beside the
+//! learner the collector may keep a running average of its policy's weights (`policy_average`),
+//! evaluated and exported beside the policy and never acting.
 
 use super::{Advance, Collect, CollectorState, Tally};
 use crate::algo::{Learner, OffPolicy};
 use crate::config::TrainConfig;
 use crate::data::{Batch, ReplayBuffer};
-use crate::format::ExportedPolicy;
-use crate::policy::PolicyWorkspace;
+use crate::format::{Checkpointed, ExportedPolicy, TensorStore};
+use crate::nn::polyak::polyak_update;
+use crate::policy::{PolicyWorkspace, SquashedGaussian};
 use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -15,12 +18,19 @@ use robots::VecEnv;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
+/// The file of a checkpoint that holds the running average of the policy, and its tensors' prefix.
+const AVERAGE_FILE: &str = "average.safetensors";
+const AVERAGE_PREFIX: &str = "average.net";
+
 /// The env, learner, replay buffer and generators of an off-policy run.
 pub struct OffPolicyCollector {
     cfg: TrainConfig,
     pub venv: VecEnv,
     pub learner: Box<dyn OffPolicy>,
     pub buffer: ReplayBuffer,
+    /// The Polyak average of the policy's network (`policy_average` > 0): weights only, its
+    /// optimiser state is the copy's and unused.
+    average: Option<SquashedGaussian>,
     batch: Batch,
     pw: PolicyWorkspace,
     act_rng: ChaCha8Rng,
@@ -41,6 +51,7 @@ impl OffPolicyCollector {
         let (od, ad) = (venv.obs_dim(), venv.action_dim());
         let learner = learner_for_run(cfg, &venv)?;
         Ok(OffPolicyCollector {
+            average: (cfg.policy_average > 0.0).then(|| learner.policy().clone()),
             buffer: ReplayBuffer::new(cfg.buffer_size, k, od, ad),
             batch: Batch::new(learner.batch_size(), od, ad),
             pw: learner.policy().workspace(k),
@@ -144,6 +155,9 @@ impl Collect for OffPolicyCollector {
             for _ in 0..k * cfg.updates_per_step * cfg.update_every {
                 self.buffer.sample(&mut self.upd_rng, bs, &mut self.batch);
                 stats = Some(self.learner.update(&self.batch, &mut self.upd_rng));
+                if let Some(avg) = &mut self.average {
+                    polyak_update(avg.net.params_mut(), self.learner.policy().net.params(), cfg.policy_average as f32);
+                }
             }
         }
         on_step(self.tally.step);
@@ -155,8 +169,21 @@ impl Collect for OffPolicyCollector {
         super::evaluate(self.learner.policy(), &cfg.env, &cfg.env_kwargs, cfg.eval_episodes, seed)
     }
 
+    fn evaluate_average(&mut self, seed: u64) -> Result<Option<(f64, f64)>> {
+        let cfg = &self.cfg;
+        Ok(Some(match &self.average {
+            Some(avg) => super::evaluate(avg, &cfg.env, &cfg.env_kwargs, cfg.eval_episodes, seed)?,
+            None => (f64::NAN, f64::NAN),
+        }))
+    }
+
     fn export(&self) -> ExportedPolicy {
         ExportedPolicy::from_policy(self.learner.policy(), &self.cfg.env, self.cfg.algo.name())
+    }
+
+    fn export_average(&self) -> Option<ExportedPolicy> {
+        let avg = self.average.as_ref()?;
+        Some(ExportedPolicy::from_policy(avg, &self.cfg.env, self.cfg.algo.name()))
     }
 
     fn bytes_per_transition(&self) -> f64 {
@@ -166,6 +193,11 @@ impl Collect for OffPolicyCollector {
     fn save(&self, dir: &Path) -> Result<CollectorState> {
         super::dir::save_learner(dir, self.learner.as_ref())?;
         crate::util::write_atomic(&dir.join("buffer.bin"), &self.buffer.to_bytes())?;
+        if let Some(avg) = &self.average {
+            let mut store = TensorStore::default();
+            avg.net.save(AVERAGE_PREFIX, &mut store);
+            crate::util::write_atomic(&dir.join(AVERAGE_FILE), &store.to_bytes()?)?;
+        }
         Ok(CollectorState {
             act_rng: robots::RngState::of(&self.act_rng),
             upd_rng: Some(robots::RngState::of(&self.upd_rng)),
@@ -176,6 +208,18 @@ impl Collect for OffPolicyCollector {
 
     fn restore(&mut self, dir: &Path, st: &CollectorState, state_path: &Path) -> Result<()> {
         super::dir::load_learner(dir, self.learner.as_mut())?;
+        if let Some(avg) = &mut self.average {
+            // A checkpoint written without an average (before `policy_average` existed, or with it
+            // 0) starts one from the policy as it stands.
+            let path = dir.join(AVERAGE_FILE);
+            if path.is_file() {
+                let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+                let store = TensorStore::from_bytes(&bytes).with_context(|| path.display().to_string())?;
+                avg.net.load(AVERAGE_PREFIX, &store).with_context(|| path.display().to_string())?;
+            } else {
+                *avg = self.learner.policy().clone();
+            }
+        }
         self.buffer = super::dir::load_buffer(dir)?;
         self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
         self.prev_obs.copy_from_slice(self.venv.obs());
