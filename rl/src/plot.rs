@@ -187,7 +187,8 @@ pub fn t975(df: usize) -> f64 {
 /// twice would be narrower than the seeds allow and lean to that seed.
 pub fn keep_seeds_apart(runs: &mut [&mut Run]) {
     let mut order: Vec<usize> = (0..runs.len()).collect();
-    order.sort_by_key(|&i| (std::cmp::Reverse(runs[i].steps.last().copied().unwrap_or(0)), runs[i].dir.clone()));
+    let last = |r: &Run| r.steps.last().copied().unwrap_or(0);
+    order.sort_by(|&a, &b| last(runs[b]).cmp(&last(runs[a])).then_with(|| runs[a].dir.cmp(&runs[b].dir)));
     let mut seen = std::collections::HashSet::new();
     for i in order {
         let r = &mut *runs[i];

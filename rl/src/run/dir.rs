@@ -124,17 +124,26 @@ pub fn advance_past(next: &mut usize, step: usize, every: usize) {
 
 /// Networks, targets and optimiser states of `learner` into `dir/learner.safetensors`.
 pub fn save_learner(dir: &Path, learner: &dyn Checkpointed) -> Result<()> {
-    let mut store = TensorStore::default();
-    learner.save("", &mut store);
-    crate::util::write_atomic(&dir.join("learner.safetensors"), &store.to_bytes()?)
+    save_tensors(&dir.join("learner.safetensors"), "", learner)
 }
 
 /// Networks, targets and optimiser states from `dir/learner.safetensors` into `learner`.
 pub fn load_learner(dir: &Path, learner: &mut dyn Checkpointed) -> Result<()> {
-    let lpath = dir.join("learner.safetensors");
-    let bytes = std::fs::read(&lpath).with_context(|| format!("cannot read {}", lpath.display()))?;
-    let store = TensorStore::from_bytes(&bytes).with_context(|| lpath.display().to_string())?;
-    learner.load("", &store).with_context(|| lpath.display().to_string())
+    load_tensors(&dir.join("learner.safetensors"), "", learner)
+}
+
+/// `item`'s tensors, named under `prefix`, into the safetensors file `path` (atomically).
+pub fn save_tensors(path: &Path, prefix: &str, item: &dyn Checkpointed) -> Result<()> {
+    let mut store = TensorStore::default();
+    item.save(prefix, &mut store);
+    crate::util::write_atomic(path, &store.to_bytes()?)
+}
+
+/// The inverse of [`save_tensors`]; errors name `path`.
+pub fn load_tensors(path: &Path, prefix: &str, item: &mut dyn Checkpointed) -> Result<()> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let store = TensorStore::from_bytes(&bytes).with_context(|| path.display().to_string())?;
+    item.load(prefix, &store).with_context(|| path.display().to_string())
 }
 
 /// The replay buffer of `dir/buffer.bin`.

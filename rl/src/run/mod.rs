@@ -359,9 +359,10 @@ impl Trainer {
             let stop_now = interrupted || stop.load(Ordering::SeqCst);
             let step = self.step();
             if (step >= self.next_eval || step >= cfg.steps || stop_now) && self.last_eval_step != Some(step) {
-                let ev = self.collector.evaluate(dir::eval_seed(cfg.seed, step))?;
+                let eval_seed = dir::eval_seed(cfg.seed, step);
+                let ev = self.collector.evaluate(eval_seed)?;
                 (self.last_eval, self.last_eval_step) = (Some(ev), Some(step));
-                let ev_average = self.collector.evaluate_average(dir::eval_seed(cfg.seed, step))?;
+                let ev_average = self.collector.evaluate_average(eval_seed)?;
                 dir::save_policies(&self.out, &self.collector.export(), ev.0, &mut self.best_eval)?;
                 if let Some(avg) = self.collector.export_average() {
                     avg.save(&self.out.join("policy_avg.safetensors"))?;

@@ -8,7 +8,7 @@ use super::{Advance, Collect, CollectorState, Tally};
 use crate::algo::{Learner, OffPolicy};
 use crate::config::TrainConfig;
 use crate::data::{Batch, ReplayBuffer};
-use crate::format::{Checkpointed, ExportedPolicy, TensorStore};
+use crate::format::ExportedPolicy;
 use crate::nn::polyak::polyak_update;
 use crate::policy::{PolicyWorkspace, SquashedGaussian};
 use anyhow::{Context, Result};
@@ -194,9 +194,7 @@ impl Collect for OffPolicyCollector {
         super::dir::save_learner(dir, self.learner.as_ref())?;
         crate::util::write_atomic(&dir.join("buffer.bin"), &self.buffer.to_bytes())?;
         if let Some(avg) = &self.average {
-            let mut store = TensorStore::default();
-            avg.net.save(AVERAGE_PREFIX, &mut store);
-            crate::util::write_atomic(&dir.join(AVERAGE_FILE), &store.to_bytes()?)?;
+            super::dir::save_tensors(&dir.join(AVERAGE_FILE), AVERAGE_PREFIX, &avg.net)?;
         }
         Ok(CollectorState {
             act_rng: robots::RngState::of(&self.act_rng),
@@ -213,9 +211,7 @@ impl Collect for OffPolicyCollector {
             // 0) starts one from the policy as it stands.
             let path = dir.join(AVERAGE_FILE);
             if path.is_file() {
-                let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
-                let store = TensorStore::from_bytes(&bytes).with_context(|| path.display().to_string())?;
-                avg.net.load(AVERAGE_PREFIX, &store).with_context(|| path.display().to_string())?;
+                super::dir::load_tensors(&path, AVERAGE_PREFIX, &mut avg.net)?;
             } else {
                 *avg = self.learner.policy().clone();
             }
