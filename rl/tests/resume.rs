@@ -49,17 +49,25 @@ fn resume_following_checkpoint(dir: &Path) {
 }
 
 fn check(algo: &str) {
-    let tmp = std::env::temp_dir().join(format!("rl-resume-{algo}-{}", std::process::id()));
+    check_with(algo, "", "");
+}
+
+/// [`check`] with `extra_otr` appended to the config's `[otr]` table; `tag` names the directory.
+/// Returns the uninterrupted run's policy.
+fn check_with(algo: &str, extra_otr: &str, tag: &str) -> rl::format::ExportedPolicy {
+    let tmp = std::env::temp_dir().join(format!("rl-resume-{algo}{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir_all(&tmp).unwrap();
     // Small networks and batches: this checks the mechanics, not learning.
     let cfg = tmp.join("cfg.toml");
     std::fs::write(
         &cfg,
-        "env = \"InvertedPendulum-v4\"\nseed = 3\nenvs = 2\nstart_steps = 500\nupdate_after = 500\neval_every = 400\n\
-         eval_episodes = 2\n[otr]\nbatch_size = 32\nn_action_samples = 8\nhidden = [32, 32]\n\
-         [sac]\nbatch_size = 32\nhidden = [32, 32]\n[td3]\nbatch_size = 32\nhidden = [32, 32]\n\
-         [ddpg]\nbatch_size = 32\nhidden = [32, 32]\n",
+        format!(
+            "env = \"InvertedPendulum-v4\"\nseed = 3\nenvs = 2\nstart_steps = 500\nupdate_after = 500\neval_every = 400\n\
+             eval_episodes = 2\n[otr]\nbatch_size = 32\nn_action_samples = 8\nhidden = [32, 32]\n{extra_otr}\
+             [sac]\nbatch_size = 32\nhidden = [32, 32]\n[td3]\nbatch_size = 32\nhidden = [32, 32]\n\
+             [ddpg]\nbatch_size = 32\nhidden = [32, 32]\n"
+        ),
     )
     .unwrap();
     let (whole, split) = (tmp.join("whole"), tmp.join("split"));
@@ -89,7 +97,7 @@ fn check(algo: &str) {
     let load = |d: &Path| rl::format::ExportedPolicy::load(&d.join("policy.safetensors")).unwrap();
     let (a, b) = (load(&whole), load(&split));
     assert!(a.layers == b.layers, "{algo}: the resumed run's policy differs from the uninterrupted run's");
-    assert_eq!((a.low, a.high), (b.low, b.high));
+    assert_eq!((&a.low, &a.high), (&b.low, &b.high));
     // The running average of the policy (the default's policy_average) resumes as exactly: the
     // checkpoint keeps it, and it is an average, not the policy under another name.
     let load_avg = |d: &Path| rl::format::ExportedPolicy::load(&d.join("policy_avg.safetensors")).unwrap();
@@ -99,6 +107,7 @@ fn check(algo: &str) {
     let avg_col = column(&whole, "eval_avg_mean");
     assert!(avg_col.len() == 4 && avg_col.iter().all(|v| v.is_finite()), "{algo}: eval_avg_mean {avg_col:?}");
     let _ = std::fs::remove_dir_all(&tmp);
+    a
 }
 
 /// The values of `name` in `dir`'s metrics.csv.
@@ -134,6 +143,17 @@ fn no_policy_average_writes_nan_and_no_file() {
 #[test]
 fn otr_resume_takes_the_same_next_steps() {
     check("otr");
+}
+
+/// A linear learning-rate schedule over a fixed horizon continues where the checkpoint left it,
+/// whatever `--steps` each part of the run was given.
+#[test]
+fn otr_resume_continues_the_linear_lr_schedule() {
+    let linear =
+        check_with("otr", "lr_schedule = \"linear\"\nlr_pi_final = 0.0001\nlr_decay_steps = 1600\n", "-linear");
+    // The schedule reaches the run: the same run at a constant rate ends elsewhere.
+    let constant = check_with("otr", "", "-constant");
+    assert!(linear.layers != constant.layers, "the linear schedule left the policy as a constant rate does");
 }
 
 #[test]

@@ -89,6 +89,9 @@ pub trait OffPolicy: Checkpointed + Send {
     fn explore(&self, pw: &mut PolicyWorkspace, obs: &[f32], rng: &mut ChaCha8Rng, out: &mut [f32]) {
         self.policy().act_sample(pw, obs, rng, out)
     }
+    /// Env step `step` of a run of `steps`, told before the updates of each step (learning-rate
+    /// schedules); by default ignored.
+    fn set_progress(&mut self, _step: usize, _steps: usize) {}
     /// One gradient step on `batch`.
     fn update(&mut self, batch: &Batch, rng: &mut ChaCha8Rng) -> UpdateStats;
 }

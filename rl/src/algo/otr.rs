@@ -88,6 +88,14 @@ pub struct OtrConfig {
     pub alpha_init: f32,
     /// Adam's learning rate for log alpha.
     pub lr_alpha: f32,
+    /// "constant" (the paper: lambda_pi throughout) or "linear": the policy's learning rate goes
+    /// from `lr_pi` at env step 0 to `lr_pi_final` at `lr_decay_steps` and stays there, so the
+    /// last policies move less between evaluations.
+    pub lr_schedule: String,
+    /// The policy's learning rate at the end of the linear schedule.
+    pub lr_pi_final: f32,
+    /// Env steps of the linear schedule; 0: the run's `steps`.
+    pub lr_decay_steps: usize,
 }
 
 impl Default for OtrConfig {
@@ -114,6 +122,9 @@ impl Default for OtrConfig {
             target_entropy_per_dim: -1.0,
             alpha_init: 1.0,
             lr_alpha: 3e-4,
+            lr_schedule: "constant".into(),
+            lr_pi_final: 0.0,
+            lr_decay_steps: 0,
         }
     }
 }
@@ -144,6 +155,12 @@ impl OtrConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("otr.{name} must be finite and >= 0 (0: no bound), not {v}"));
             }
+        }
+        if !["constant", "linear"].contains(&self.lr_schedule.as_str()) {
+            return Err(format!("otr.lr_schedule must be \"constant\" or \"linear\", not \"{}\"", self.lr_schedule));
+        }
+        if !(self.lr_pi_final.is_finite() && self.lr_pi_final >= 0.0) {
+            return Err(format!("otr.lr_pi_final must be finite and >= 0, not {}", self.lr_pi_final));
         }
         if !(self.alpha_init.is_finite() && self.alpha_init > 0.0) {
             return Err(format!("otr.alpha_init must be positive, not {}", self.alpha_init));
@@ -244,6 +261,22 @@ impl Otr {
     pub fn set_threads(&mut self, threads: usize) {
         let (b, n) = (self.cfg.batch_size, self.cfg.n_action_samples);
         self.qeval = QEvalWorkspace::new(&self.critics.q[0], b, n, threads.max(1));
+    }
+
+    /// Set the policy's learning rate for env step `step` of a run of `steps`. A function of the
+    /// step count alone, so a resumed run continues the schedule exactly.
+    pub fn set_progress(&mut self, step: usize, steps: usize) {
+        if self.cfg.lr_schedule == "linear" {
+            let horizon = if self.cfg.lr_decay_steps > 0 { self.cfg.lr_decay_steps } else { steps.max(1) };
+            let t = (step as f64 / horizon as f64).min(1.0);
+            let (start, end) = (self.cfg.lr_pi as f64, self.cfg.lr_pi_final as f64);
+            self.policy.set_lr((start + (end - start) * t) as f32);
+        }
+    }
+
+    /// The policy's current learning rate.
+    pub fn lr_pi(&self) -> f32 {
+        self.policy.lr()
     }
 
     /// One gradient step of Algorithm 1 on `batch` (B transitions).
@@ -567,6 +600,30 @@ mod tests {
         assert_eq!(&o.policy.net.bias(last)[2..4], &[-1.3, -1.3]);
     }
 
+    /// The linear schedule runs lr_pi to lr_pi_final over lr_decay_steps (or the run's steps) and
+    /// holds it after; "constant" leaves lr_pi alone; a bad schedule name is refused by name.
+    #[test]
+    fn the_linear_schedule_ends_at_lr_pi_final() {
+        let mut o = tiny(|c| {
+            c.lr_schedule = "linear".into();
+            c.lr_pi = 1e-3;
+            c.lr_pi_final = 1e-4;
+        });
+        let close = |x: f32, y: f32| (x - y).abs() <= 1e-9;
+        for (step, lr) in [(0, 1e-3), (500, 5.5e-4), (1000, 1e-4), (1500, 1e-4)] {
+            o.set_progress(step, 1000);
+            assert!(close(o.lr_pi(), lr), "step {step}: lr {} not {lr}", o.lr_pi());
+        }
+        o.cfg.lr_decay_steps = 2000;
+        o.set_progress(1000, 1000);
+        assert!(close(o.lr_pi(), 5.5e-4), "lr_decay_steps ignored: {}", o.lr_pi());
+        let mut c = tiny(|_| {});
+        c.set_progress(900, 1000);
+        assert_eq!(c.lr_pi(), c.cfg.lr_pi);
+        let bad = OtrConfig { lr_schedule: "cosine".into(), ..OtrConfig::default() };
+        assert!(bad.validate().unwrap_err().contains("otr.lr_schedule"));
+    }
+
     /// A batch of window 1 is the author's C: C of this batch alone.
     #[test]
     fn window_one_is_the_batch_scale() {
@@ -588,6 +645,9 @@ impl super::OffPolicy for Otr {
     }
     fn batch_size(&self) -> usize {
         self.cfg.batch_size
+    }
+    fn set_progress(&mut self, step: usize, steps: usize) {
+        Otr::set_progress(self, step, steps)
     }
     fn update(&mut self, batch: &Batch, rng: &mut rand_chacha::ChaCha8Rng) -> UpdateStats {
         Otr::update(self, batch, rng)

@@ -125,6 +125,17 @@ impl SquashedGaussian {
         }
     }
 
+    /// Set the learning rate of both optimisers (network and log-std vector).
+    pub fn set_lr(&mut self, lr: f32) {
+        self.net_opt.config.lr = lr;
+        self.log_std_opt.config.lr = lr;
+    }
+
+    /// The network optimiser's learning rate.
+    pub fn lr(&self) -> f32 {
+        self.net_opt.config.lr
+    }
+
     /// The same policy with its log-std head's biases at `init` (the head starts at the same spread
     /// the vector parameterisation starts from, instead of the random bias of the layer's init).
     pub fn with_head_log_std_init(mut self, init: f32) -> Self {

@@ -152,6 +152,7 @@ impl Collect for OffPolicyCollector {
         let due = (self.tally.step / k) % cfg.update_every == 0;
         let mut stats = None;
         if due && self.tally.step >= cfg.update_after && self.buffer.len() >= bs.min(self.buffer.capacity()) {
+            self.learner.set_progress(self.tally.step, cfg.steps);
             for _ in 0..k * cfg.updates_per_step * cfg.update_every {
                 self.buffer.sample(&mut self.upd_rng, bs, &mut self.batch);
                 stats = Some(self.learner.update(&self.batch, &mut self.upd_rng));
