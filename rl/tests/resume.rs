@@ -104,6 +104,16 @@ fn check_with(algo: &str, extra_otr: &str, tag: &str) -> rl::format::ExportedPol
     let (avg_whole, avg_split) = (load_avg(&whole), load_avg(&split));
     assert!(avg_whole.layers == avg_split.layers, "{algo}: the resumed run's average differs");
     assert!(avg_whole.layers != a.layers, "{algo}: policy_avg.safetensors is the policy itself");
+    // kl_max is the largest step KL since the previous row: at least the last step's (`kl`), and
+    // above it somewhere; NaN before the first update and for the algorithms without a KL.
+    let (kl, kl_max) = (column(&whole, "kl"), column(&whole, "kl_max"));
+    assert!(kl_max[0].is_nan(), "{algo}: kl_max {kl_max:?} before any update");
+    if algo == "otr" {
+        assert!(kl.iter().zip(&kl_max).skip(1).all(|(k, m)| m >= k), "{algo}: kl {kl:?}, kl_max {kl_max:?}");
+        assert!(kl.iter().zip(&kl_max).skip(1).any(|(k, m)| m > k), "{algo}: kl_max is the last step's: {kl_max:?}");
+    } else {
+        assert!(kl_max.iter().all(|v| v.is_nan()), "{algo}: kl_max {kl_max:?}");
+    }
     let avg_col = column(&whole, "eval_avg_mean");
     assert!(avg_col.len() == 4 && avg_col.iter().all(|v| v.is_finite()), "{algo}: eval_avg_mean {avg_col:?}");
     let _ = std::fs::remove_dir_all(&tmp);

@@ -9,10 +9,12 @@ use std::path::Path;
 /// The columns of an off-policy run's `metrics.csv` (one row per evaluation): `q_loss` the
 /// critics' mean loss, `scale` otr's trust-region scale C or sac's alpha, `mean_q` the batch's
 /// mean Q, `eval_avg_mean`/`eval_avg_std` the evaluation of the policy's running average
-/// (`policy_average`; NaN without one) (README, "metrics.csv").
+/// (`policy_average`; NaN without one), `kl_max` the largest per-step KL(pi_new || pi_old) of the
+/// gradient steps since the previous row (`kl` is the last step's; NaN for an algorithm without
+/// one) (README, "metrics.csv").
 pub const CSV_HEADER: &str = "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,\
 train_return,bytes_per_transition,adv_max,adv_c_median,log_std_at_max,log_std_at_min,mu_abs,kl,entropy,alpha,step_frac,unstable,\
-eval_avg_mean,eval_avg_std";
+eval_avg_mean,eval_avg_std,kl_max";
 
 /// The columns of an on-policy run's `metrics.csv`: where the off-policy header has the critic's
 /// quantities it has the value function's (`v_loss`, `mean_v`) and the policy update's KL.
@@ -53,6 +55,9 @@ pub struct MetricsRow {
     pub bytes_per_transition: f64,
     /// Transitions the env's instability guard caught so far (kept out of the buffer or batch).
     pub unstable: usize,
+    /// The largest per-step KL since the previous row, written last where the family has the
+    /// column (off-policy).
+    pub kl_max: Option<f32>,
 }
 
 impl MetricsRow {
@@ -81,6 +86,9 @@ impl MetricsRow {
         write!(w, ",{}", self.unstable)?;
         if let Some((mean, std)) = self.eval_average {
             write!(w, ",{mean:.4},{std:.4}")?;
+        }
+        if let Some(kl_max) = self.kl_max {
+            write!(w, ",{kl_max:.6e}")?;
         }
         writeln!(w)
     }

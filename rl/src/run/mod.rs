@@ -33,16 +33,26 @@ use std::sync::Arc;
 const RECENT_EPISODES: usize = 10;
 
 /// The run's counters: env steps, finished episodes, transitions the instability guard kept
-/// out, and the last training returns.
+/// out, the last training returns, and the largest policy-step KL since the last metrics row.
 #[derive(Debug, Clone, Default)]
 pub struct Tally {
     pub step: usize,
     pub episodes: usize,
     pub dropped: usize,
     pub recent_returns: VecDeque<f64>,
+    /// The largest finite per-step KL(pi_new || pi_old) of the gradient steps since the last
+    /// row (metrics.csv `kl_max`, off-policy); `None` if none reported one.
+    pub kl_max: Option<f32>,
 }
 
 impl Tally {
+    /// Count one gradient step's KL into `kl_max` (NaN, from an algorithm without one, is not).
+    pub fn policy_step_kl(&mut self, kl: f32) {
+        if kl.is_finite() {
+            self.kl_max = Some(self.kl_max.map_or(kl, |m| m.max(kl)));
+        }
+    }
+
     pub fn episode_ended(&mut self, ret: f64) {
         self.episodes += 1;
         self.recent_returns.push_back(ret);
@@ -380,8 +390,10 @@ impl Trainer {
                     train_return: log::mean_or_nan(tally.recent_returns.iter()),
                     bytes_per_transition: self.collector.bytes_per_transition(),
                     unstable: tally.dropped,
+                    kl_max: (cfg.family() == Family::OffPolicy).then(|| tally.kl_max.unwrap_or(f32::NAN)),
                 };
                 log.write(&row, self.best_eval)?;
+                self.collector.tally_mut().kl_max = None;
                 dir::advance_past(&mut self.next_eval, step, cfg.eval_every);
                 if cfg.stop_at_return.is_some_and(|t| ev.0 >= t) {
                     break;

@@ -155,7 +155,9 @@ impl Collect for OffPolicyCollector {
             self.learner.set_progress(self.tally.step, cfg.steps);
             for _ in 0..k * cfg.updates_per_step * cfg.update_every {
                 self.buffer.sample(&mut self.upd_rng, bs, &mut self.batch);
-                stats = Some(self.learner.update(&self.batch, &mut self.upd_rng));
+                let st = self.learner.update(&self.batch, &mut self.upd_rng);
+                self.tally.policy_step_kl(st.diag.kl);
+                stats = Some(st);
                 if let Some(avg) = &mut self.average {
                     polyak_update(avg.net.params_mut(), self.learner.policy().net.params(), cfg.policy_average as f32);
                 }

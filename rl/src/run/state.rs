@@ -40,6 +40,10 @@ pub struct RunState {
     pub episodes: usize,
     pub dropped_unstable: usize,
     pub recent_returns: Vec<f64>,
+    /// The largest policy-step KL since the last metrics row (absent: none, or a checkpoint
+    /// from before the column).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kl_max: Option<f32>,
     pub last_eval: Option<(f64, f64)>,
     /// The step of `last_eval` (absent in off-policy checkpoints before the loops were one).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -83,6 +87,7 @@ impl RunState {
             episodes: tally.episodes,
             dropped_unstable: tally.dropped,
             recent_returns: tally.recent_returns.iter().copied().collect(),
+            kl_max: tally.kl_max,
             last_eval: s.last_eval,
             last_eval_step: s.last_eval_step,
             best_eval: s.best_eval,
@@ -128,6 +133,7 @@ impl RunState {
             episodes: self.episodes,
             dropped: self.dropped_unstable,
             recent_returns: self.recent_returns.iter().copied().collect(),
+            kl_max: self.kl_max,
         };
         let c = CollectorState {
             act_rng: self.act_rng.clone(),
@@ -164,5 +170,37 @@ pub fn stats_from_state(s: &[Option<f32>]) -> UpdateStats {
         mean_log_std: v(3),
         mean_q: v(4),
         diag: crate::algo::Diagnostics::from_values(d),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The counters a checkpoint keeps come back from state.json as they went in, the interval's
+    /// KL maximum among them (a run stopped between two rows reports the whole interval's).
+    #[test]
+    fn the_tally_survives_state_json() {
+        let cfg = TrainConfig::default_config();
+        let venv = robots::VecEnv::new(&cfg.env, &cfg.env_kwargs, 1).unwrap();
+        use rand::SeedableRng;
+        let rng = robots::RngState::of(&rand_chacha::ChaCha8Rng::seed_from_u64(1));
+        for kl_max in [Some(0.25f32), None] {
+            let c = CollectorState { act_rng: rng.clone(), upd_rng: None, normalizer: None, venv: venv.snapshot() };
+            let s = Schedule {
+                last_eval: None,
+                last_eval_step: None,
+                best_eval: None,
+                next_eval: 2,
+                next_ckpt: 3,
+                wall_s: 0.5,
+            };
+            let tally = Tally { step: 7, episodes: 2, dropped: 1, recent_returns: [3.0, 4.5].into(), kl_max };
+            let st = RunState::new(&cfg, &tally, c, s, &UpdateStats::default());
+            let back: RunState = serde_json::from_str(&serde_json::to_string(&st).unwrap()).unwrap();
+            let (t, _) = back.split();
+            assert_eq!((t.step, t.episodes, t.dropped, t.kl_max), (7, 2, 1, kl_max));
+            assert_eq!(t.recent_returns, tally.recent_returns);
+        }
     }
 }
