@@ -390,7 +390,7 @@ impl Trainer {
                     train_return: log::mean_or_nan(tally.recent_returns.iter()),
                     bytes_per_transition: self.collector.bytes_per_transition(),
                     unstable: tally.dropped,
-                    kl_max: (cfg.family() == Family::OffPolicy).then(|| tally.kl_max.unwrap_or(f32::NAN)),
+                    kl_max: (cfg.family() == Family::OffPolicy).then_some(tally.kl_max.unwrap_or(f32::NAN)),
                 };
                 log.write(&row, self.best_eval)?;
                 self.collector.tally_mut().kl_max = None;
