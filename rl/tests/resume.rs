@@ -150,19 +150,14 @@ fn no_policy_average_writes_nan_and_no_file() {
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
+/// otr resumes exactly at its constant rate and under a linear learning-rate schedule over a fixed
+/// horizon (which continues where the checkpoint left it, whatever `--steps` each part was given).
 #[test]
 fn otr_resume_takes_the_same_next_steps() {
-    check("otr");
-}
-
-/// A linear learning-rate schedule over a fixed horizon continues where the checkpoint left it,
-/// whatever `--steps` each part of the run was given.
-#[test]
-fn otr_resume_continues_the_linear_lr_schedule() {
+    let constant = check_with("otr", "", "");
     let linear =
         check_with("otr", "lr_schedule = \"linear\"\nlr_pi_final = 0.0001\nlr_decay_steps = 1600\n", "-linear");
     // The schedule reaches the run: the same run at a constant rate ends elsewhere.
-    let constant = check_with("otr", "", "-constant");
     assert!(linear.layers != constant.layers, "the linear schedule left the policy as a constant rate does");
 }
 

@@ -274,11 +274,6 @@ impl Otr {
         }
     }
 
-    /// The policy's current learning rate.
-    pub fn lr_pi(&self) -> f32 {
-        self.policy.lr()
-    }
-
     /// One gradient step of Algorithm 1 on `batch` (B transitions).
     pub fn update(&mut self, batch: &Batch, rng: &mut impl Rng) -> UpdateStats {
         let cfg = &self.cfg;
@@ -612,14 +607,14 @@ mod tests {
         let close = |x: f32, y: f32| (x - y).abs() <= 1e-9;
         for (step, lr) in [(0, 1e-3), (500, 5.5e-4), (1000, 1e-4), (1500, 1e-4)] {
             o.set_progress(step, 1000);
-            assert!(close(o.lr_pi(), lr), "step {step}: lr {} not {lr}", o.lr_pi());
+            assert!(close(o.policy.lr(), lr), "step {step}: lr {} not {lr}", o.policy.lr());
         }
         o.cfg.lr_decay_steps = 2000;
         o.set_progress(1000, 1000);
-        assert!(close(o.lr_pi(), 5.5e-4), "lr_decay_steps ignored: {}", o.lr_pi());
+        assert!(close(o.policy.lr(), 5.5e-4), "lr_decay_steps ignored: {}", o.policy.lr());
         let mut c = tiny(|_| {});
         c.set_progress(900, 1000);
-        assert_eq!(c.lr_pi(), c.cfg.lr_pi);
+        assert_eq!(c.policy.lr(), c.cfg.lr_pi);
         let bad = OtrConfig { lr_schedule: "cosine".into(), ..OtrConfig::default() };
         assert!(bad.validate().unwrap_err().contains("otr.lr_schedule"));
     }
