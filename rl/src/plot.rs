@@ -114,11 +114,13 @@ fn otr_label(otr: &toml::Value) -> String {
     }
 }
 
-/// The `[otr]` keys of `otr` that differ from the preset `name`'s (its `variant` key aside), as
-/// KEY=VALUE.
+/// The `[otr]` keys of `otr` that differ from the variant `name` as a run gets it (its preset laid
+/// over the embedded defaults; the `variant` key aside), as KEY=VALUE. A key the preset leaves to
+/// the defaults is compared too, so `--set otr.lr_schedule=linear` on `ent` is not `ent`; a key
+/// the run's config lacks (written before the key existed) is not a departure.
 fn otr_departures(otr: &toml::Value, name: &str) -> Vec<String> {
-    let Ok(toml::Value::Table(preset)) = crate::config::otr_variant(name) else { return Vec::new() };
-    preset
+    let Some(resolved) = resolved_otr(name) else { return Vec::new() };
+    resolved
         .iter()
         .filter(|(k, _)| k.as_str() != "variant")
         .filter_map(|(k, want)| match otr.get(k) {
@@ -126,6 +128,15 @@ fn otr_departures(otr: &toml::Value, name: &str) -> Vec<String> {
             _ => None,
         })
         .collect()
+}
+
+/// The `[otr]` table of the embedded configuration with `otr.variant = name`.
+fn resolved_otr(name: &str) -> Option<toml::Table> {
+    let c = crate::config::TrainConfig::default_config().with_settings(&[format!("otr.variant={name}")]).ok()?;
+    match toml::from_str::<toml::Table>(&c.to_toml()).ok()?.remove("otr")? {
+        toml::Value::Table(t) => Some(t),
+        _ => None,
+    }
 }
 
 /// A TOML value as a label shows it: a float that is an f32 widened (the config's f32 keys are
@@ -466,6 +477,12 @@ mod tests {
         assert_eq!(otr_label(&cfg("otr.max_kl=0.001 otr.max_kl_spread=0.0001")), "otr [tr]");
         assert_eq!(otr_label(&cfg("otr.variant=ent")), "otr [ent]");
         assert_eq!(otr_label(&cfg("otr.variant=ent otr.entropy=none")), "otr [ent, entropy=\"none\"]");
+        // A key no preset sets is a departure from each of them (the preset as a run gets it).
+        assert_eq!(otr_label(&cfg("otr.lr_schedule=linear")), "otr [ent, lr_schedule=\"linear\"]");
+        assert_eq!(
+            otr_label(&cfg("otr.variant=tr otr.lr_schedule=linear otr.lr_pi_final=0.0001")),
+            "otr [tr, lr_pi_final=0.0001, lr_schedule=\"linear\"]"
+        );
         assert_eq!(otr_label(&toml::from_str("gamma = 0.99").unwrap()), "otr");
         // Before the variants: the paper's reading, with the keys the run set otherwise.
         let old: toml::Value = toml::from_str("n_action_samples = 50\nlog_std = \"fixed\"").unwrap();
