@@ -151,12 +151,16 @@ fn no_policy_average_writes_nan_and_no_file() {
 }
 
 /// otr resumes exactly at its constant rate and under a linear learning-rate schedule over a fixed
-/// horizon (which continues where the checkpoint left it, whatever `--steps` each part was given).
+/// horizon, held for a share of it (which continues where the checkpoint left it, whatever `--steps`
+/// each part was given; the run's config.toml carries the schedule's keys to the resumed part).
 #[test]
 fn otr_resume_takes_the_same_next_steps() {
     let constant = check_with("otr", "", "");
-    let linear =
-        check_with("otr", "lr_schedule = \"linear\"\nlr_pi_final = 0.0001\nlr_decay_steps = 1600\n", "-linear");
+    let linear = check_with(
+        "otr",
+        "lr_schedule = \"linear\"\nlr_pi_final = 0.0001\nlr_decay_steps = 1600\nlr_hold_fraction = 0.375\n",
+        "-linear",
+    );
     // The schedule reaches the run: the same run at a constant rate ends elsewhere.
     assert!(linear.layers != constant.layers, "the linear schedule left the policy as a constant rate does");
 }

@@ -88,14 +88,18 @@ pub struct OtrConfig {
     pub alpha_init: f32,
     /// Adam's learning rate for log alpha.
     pub lr_alpha: f32,
-    /// "constant" (the paper: lambda_pi throughout) or "linear": the policy's learning rate goes
-    /// from `lr_pi` at env step 0 to `lr_pi_final` at `lr_decay_steps` and stays there, so the
-    /// last policies move less between evaluations.
+    /// "constant" (the paper: lambda_pi throughout) or "linear": the policy's learning rate is
+    /// `lr_pi` for the first `lr_hold_fraction` of `lr_decay_steps`, goes linearly to
+    /// `lr_pi_final` at `lr_decay_steps` and stays there, so the last policies move less between
+    /// evaluations.
     pub lr_schedule: String,
     /// The policy's learning rate at the end of the linear schedule.
     pub lr_pi_final: f32,
-    /// Env steps of the linear schedule; 0: the run's `steps`.
+    /// The env step at which the linear schedule ends; 0: the run's `steps`.
     pub lr_decay_steps: usize,
+    /// The share of the schedule's steps held at `lr_pi` before the rate falls, in [0, 1): a
+    /// fraction, so one setting suits runs of any length.
+    pub lr_hold_fraction: f32,
 }
 
 impl Default for OtrConfig {
@@ -125,6 +129,7 @@ impl Default for OtrConfig {
             lr_schedule: "constant".into(),
             lr_pi_final: 0.0,
             lr_decay_steps: 0,
+            lr_hold_fraction: 0.0,
         }
     }
 }
@@ -161,6 +166,9 @@ impl OtrConfig {
         }
         if !(self.lr_pi_final.is_finite() && self.lr_pi_final >= 0.0) {
             return Err(format!("otr.lr_pi_final must be finite and >= 0, not {}", self.lr_pi_final));
+        }
+        if !(self.lr_hold_fraction >= 0.0 && self.lr_hold_fraction < 1.0) {
+            return Err(format!("otr.lr_hold_fraction must be in [0, 1), not {}", self.lr_hold_fraction));
         }
         if !(self.alpha_init.is_finite() && self.alpha_init > 0.0) {
             return Err(format!("otr.alpha_init must be positive, not {}", self.alpha_init));
@@ -267,8 +275,9 @@ impl Otr {
     /// step count alone, so a resumed run continues the schedule exactly.
     pub fn set_progress(&mut self, step: usize, steps: usize) {
         if self.cfg.lr_schedule == "linear" {
-            let horizon = if self.cfg.lr_decay_steps > 0 { self.cfg.lr_decay_steps } else { steps.max(1) };
-            let t = (step as f64 / horizon as f64).min(1.0);
+            let end = if self.cfg.lr_decay_steps > 0 { self.cfg.lr_decay_steps } else { steps.max(1) } as f64;
+            let hold = self.cfg.lr_hold_fraction as f64 * end;
+            let t = ((step as f64 - hold) / (end - hold)).clamp(0.0, 1.0);
             let (start, end) = (self.cfg.lr_pi as f64, self.cfg.lr_pi_final as f64);
             self.policy.set_lr((start + (end - start) * t) as f32);
         }
@@ -595,8 +604,8 @@ mod tests {
         assert_eq!(&o.policy.net.bias(last)[2..4], &[-1.3, -1.3]);
     }
 
-    /// The linear schedule runs lr_pi to lr_pi_final over lr_decay_steps (or the run's steps) and
-    /// holds it after; "constant" leaves lr_pi alone; a bad schedule name is refused by name.
+    /// The linear schedule holds lr_pi for lr_hold_fraction of lr_decay_steps (or the run's steps),
+    /// runs it to lr_pi_final at their end and holds it after; "constant" leaves lr_pi alone; a bad schedule name is refused by name.
     #[test]
     fn the_linear_schedule_ends_at_lr_pi_final() {
         let mut o = tiny(|c| {
@@ -612,6 +621,22 @@ mod tests {
         o.cfg.lr_decay_steps = 2000;
         o.set_progress(1000, 1000);
         assert!(close(o.policy.lr(), 5.5e-4), "lr_decay_steps ignored: {}", o.policy.lr());
+        // Held at lr_pi for the first half of the schedule, then linear to its end; with
+        // lr_decay_steps = 0 the fraction is of the run's steps.
+        o.cfg.lr_hold_fraction = 0.5;
+        for (step, lr) in [(0, 1e-3), (999, 1e-3), (1500, 5.5e-4), (2000, 1e-4), (2500, 1e-4)] {
+            o.set_progress(step, 1000);
+            assert!(close(o.policy.lr(), lr), "lr_hold_fraction: step {step}: lr {} not {lr}", o.policy.lr());
+        }
+        o.cfg.lr_decay_steps = 0;
+        for (step, lr) in [(3000, 1e-3), (4500, 5.5e-4), (6000, 1e-4)] {
+            o.set_progress(step, 6000);
+            assert!(close(o.policy.lr(), lr), "held share of the run: step {step}: lr {} not {lr}", o.policy.lr());
+        }
+        for bad in [1.0, -0.1, f32::NAN] {
+            let c = OtrConfig { lr_hold_fraction: bad, ..OtrConfig::default() };
+            assert!(c.validate().unwrap_err().contains("otr.lr_hold_fraction"), "{bad}");
+        }
         let mut c = tiny(|_| {});
         c.set_progress(900, 1000);
         assert_eq!(c.policy.lr(), c.cfg.lr_pi);
