@@ -278,8 +278,8 @@ impl Otr {
             let end = if self.cfg.lr_decay_steps > 0 { self.cfg.lr_decay_steps } else { steps.max(1) } as f64;
             let hold = self.cfg.lr_hold_fraction as f64 * end;
             let t = ((step as f64 - hold) / (end - hold)).clamp(0.0, 1.0);
-            let (start, end) = (self.cfg.lr_pi as f64, self.cfg.lr_pi_final as f64);
-            self.policy.set_lr((start + (end - start) * t) as f32);
+            let (from, to) = (self.cfg.lr_pi as f64, self.cfg.lr_pi_final as f64);
+            self.policy.set_lr((from + (to - from) * t) as f32);
         }
     }
 
@@ -605,7 +605,8 @@ mod tests {
     }
 
     /// The linear schedule holds lr_pi for lr_hold_fraction of lr_decay_steps (or the run's steps),
-    /// runs it to lr_pi_final at their end and holds it after; "constant" leaves lr_pi alone; a bad schedule name is refused by name.
+    /// runs it to lr_pi_final at their end and holds it after; "constant" leaves lr_pi alone; a bad
+    /// schedule name or hold fraction is refused by name.
     #[test]
     fn the_linear_schedule_ends_at_lr_pi_final() {
         let mut o = tiny(|c| {
