@@ -312,8 +312,14 @@ mod tests {
         assert_eq!(again.to_toml(), d.to_toml());
         let p = d.with_settings(&["otr.variant=paper".into()]).unwrap();
         assert_eq!(
-            (p.otr.max_kl, p.otr.entropy.as_str(), p.otr.clamp_inward, p.otr.n_action_samples),
-            (0.0, "none", false, 50)
+            (
+                p.otr.max_kl,
+                p.otr.entropy.as_str(),
+                p.otr.clamp_inward,
+                p.otr.n_action_samples,
+                p.otr.lr_schedule.as_str()
+            ),
+            (0.0, "none", false, 50, "constant")
         );
         assert_eq!((d.otr.variant.as_str(), d.otr.entropy.as_str(), d.otr.clamp_inward), ("ent", "auto", true));
         assert_eq!((d.otr.max_kl, d.otr.max_kl_spread, d.otr.n_action_samples), (0.0, 0.0, 20));
@@ -332,6 +338,24 @@ mod tests {
         assert_eq!(differ, ["max_kl", "max_kl_spread", "variant"]);
         let e = TrainConfig::default_config().with_settings(&["otr.variant=ent".into()]).unwrap();
         assert_eq!((e.otr.max_kl, e.otr.max_kl_spread, e.otr.entropy.as_str()), (0.0, 0.0, "auto"));
+    }
+
+    /// `anneal` is `ent` with the policy's rate falling linearly to 0 over the run and nothing
+    /// else, and the presets before it keep Table I's constant rate under the new default.
+    #[test]
+    fn anneal_is_ent_with_its_rate_annealed() {
+        let d = TrainConfig::default_config();
+        let at = |v: &str| -> toml::Table {
+            let c = d.with_settings(&[format!("otr.variant={v}")]).unwrap();
+            toml::from_str::<toml::Table>(&c.to_toml()).unwrap()["otr"].as_table().unwrap().clone()
+        };
+        let (ent, anneal) = (at("ent"), at("anneal"));
+        let differ: Vec<&str> = ent.keys().filter(|k| ent.get(*k) != anneal.get(*k)).map(|k| k.as_str()).collect();
+        assert_eq!(differ, ["lr_schedule", "variant"]);
+        assert_eq!((anneal["lr_pi_final"].as_float(), anneal["lr_hold_fraction"].as_float()), (Some(0.0), Some(0.0)));
+        for v in ["paper", "tr", "ent"] {
+            assert_eq!(at(v)["lr_schedule"].as_str(), Some("constant"), "{v}");
+        }
     }
 
     #[test]

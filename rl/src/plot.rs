@@ -477,8 +477,11 @@ mod tests {
         assert_eq!(otr_label(&cfg("otr.max_kl=0.001 otr.max_kl_spread=0.0001")), "otr [tr]");
         assert_eq!(otr_label(&cfg("otr.variant=ent")), "otr [ent]");
         assert_eq!(otr_label(&cfg("otr.variant=ent otr.entropy=none")), "otr [ent, entropy=\"none\"]");
-        // A key no preset sets is a departure from each of them (the preset as a run gets it).
-        assert_eq!(otr_label(&cfg("otr.lr_schedule=linear")), "otr [ent, lr_schedule=\"linear\"]");
+        // `ent` with its rate annealed to 0 is the `anneal` preset (the study's runs of it set the
+        // schedule beside `ent`), and labelled so.
+        assert_eq!(otr_label(&cfg("otr.lr_schedule=linear otr.lr_pi_final=0")), "otr [anneal]");
+        // A key a preset leaves to the defaults is a departure from it (the preset as a run gets it).
+        assert_eq!(otr_label(&cfg("otr.lr_decay_steps=1000")), "otr [ent, lr_decay_steps=1000]");
         assert_eq!(
             otr_label(&cfg("otr.variant=tr otr.lr_schedule=linear otr.lr_pi_final=0.0001")),
             "otr [tr, lr_pi_final=0.0001, lr_schedule=\"linear\"]"
