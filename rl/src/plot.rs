@@ -117,13 +117,16 @@ fn otr_label(otr: &toml::Value) -> String {
 /// The `[otr]` keys of `otr` that differ from the variant `name` as a run gets it (its preset laid
 /// over the embedded defaults; the `variant` key aside), as KEY=VALUE. A key the preset leaves to
 /// the defaults is compared too, so `--set otr.lr_schedule=linear` on `ent` is not `ent`; a key
-/// the run's config lacks (written before the key existed) is not a departure.
+/// the run's config lacks (written before the key existed) counts as the value the code had
+/// before it, the paper's reading (`OtrConfig::default()`): a run from before `lr_schedule` ran
+/// at a constant rate, so it is `ent`, not `anneal`.
 fn otr_departures(otr: &toml::Value, name: &str) -> Vec<String> {
     let Some(resolved) = resolved_otr(name) else { return Vec::new() };
+    let before = toml::Value::try_from(crate::algo::otr::OtrConfig::default()).ok();
     resolved
         .iter()
         .filter(|(k, _)| k.as_str() != "variant")
-        .filter_map(|(k, want)| match otr.get(k) {
+        .filter_map(|(k, want)| match otr.get(k).or_else(|| before.as_ref().and_then(|b| b.get(k))) {
             Some(got) if !same_value(got, want) => Some(format!("{k}={}", show_value(got))),
             _ => None,
         })
@@ -487,6 +490,12 @@ mod tests {
             "otr [tr, lr_pi_final=0.0001, lr_schedule=\"linear\"]"
         );
         assert_eq!(otr_label(&toml::from_str("gamma = 0.99").unwrap()), "otr");
+        // A run from before the schedule existed ran at a constant rate: `ent`, not `anneal`.
+        let mut old_ent = cfg("otr.variant=tr otr.max_kl=0 otr.max_kl_spread=0");
+        for k in ["lr_schedule", "lr_pi_final", "lr_decay_steps", "lr_hold_fraction"] {
+            old_ent.as_table_mut().unwrap().remove(k);
+        }
+        assert_eq!(otr_label(&old_ent), "otr [ent]");
         // Before the variants: the paper's reading, with the keys the run set otherwise.
         let old: toml::Value = toml::from_str("n_action_samples = 50\nlog_std = \"fixed\"").unwrap();
         assert_eq!(otr_label(&old), "otr [log_std=\"fixed\"]");
