@@ -341,7 +341,7 @@ mod tests {
     }
 
     /// `anneal` is `ent` with the policy's rate falling linearly to 0 over the run and nothing
-    /// else, and the presets before it keep Table I's constant rate under the new default.
+    /// else, and the presets before it keep Table I's constant rate whatever the embedded default.
     #[test]
     fn anneal_is_ent_with_its_rate_annealed() {
         let d = TrainConfig::default_config();
