@@ -39,6 +39,11 @@ pub struct TrainConfig {
     pub eval_every: usize,
     pub eval_episodes: usize,
     pub checkpoint_every: usize,
+    /// Also keep the checkpoint written at each multiple of this many env steps, as
+    /// `DIR/checkpoints/STEP/` (0: none): the points `rl train --branch` can start a variant from.
+    /// A multiple of `checkpoint_every`.
+    #[serde(default)]
+    pub checkpoint_keep_every: usize,
     /// Replay capacity of the off-policy algorithms (trust-pcl has its own, `trust-pcl.buffer_size`).
     pub buffer_size: usize,
     /// Threads for the matrix products (0: all cores).
@@ -189,6 +194,13 @@ impl TrainConfig {
         }
         if self.update_every == 0 {
             bail!("update_every must be positive");
+        }
+        if !self.checkpoint_keep_every.is_multiple_of(self.checkpoint_every) {
+            bail!(
+                "checkpoint_keep_every ({}) must be a multiple of checkpoint_every ({})",
+                self.checkpoint_keep_every,
+                self.checkpoint_every
+            );
         }
         if !(0.0..1.0).contains(&self.policy_average) {
             bail!("policy_average must lie in [0, 1) (0: no average), not {}", self.policy_average);

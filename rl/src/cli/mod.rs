@@ -101,6 +101,7 @@ pub fn main() {
             print_config: false,
             quiet: false,
             resume: None,
+            branch: None,
             set: Vec::new(),
         }),
         Some(Cmd::Envs { json }) => envs(json),
@@ -166,6 +167,11 @@ struct TrainArgs {
     /// only --steps, to change the total, and --quiet may be given with it).
     #[arg(long, value_name = "DIR")]
     resume: Option<std::path::PathBuf>,
+    /// Start a new run (--out) from another run's checkpoint: a run directory (its latest) or a
+    /// kept one, RUN/checkpoints/STEP (`checkpoint_keep_every`), with --set keys changed and
+    /// --steps as its total; its env, algorithm, seed and envs stay the source's.
+    #[arg(long, value_name = "DIR")]
+    branch: Option<std::path::PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -228,7 +234,39 @@ fn train_config(a: &TrainArgs) -> Result<rl::config::TrainConfig> {
 }
 
 fn train(a: TrainArgs) -> Result<()> {
-    let mut trainer = if let Some(dir) = &a.resume {
+    let mut trainer = if let Some(from) = &a.branch {
+        let others = [
+            ("--resume", a.resume.is_some()),
+            ("--env", a.env.is_some()),
+            ("--algo", a.algo.is_some()),
+            ("--seed", a.seed.is_some()),
+            ("--config", a.config.is_some()),
+            ("--envs", a.envs.is_some()),
+            ("--start-steps", a.start_steps.is_some()),
+            ("--update-after", a.update_after.is_some()),
+            ("--eval-every", a.eval_every.is_some()),
+            ("--print-config", a.print_config),
+        ];
+        if let Some((flag, _)) = others.iter().find(|(_, given)| *given) {
+            anyhow::bail!(
+                "{flag} cannot be combined with --branch: a branch is its source's run with --set keys changed"
+            );
+        }
+        let Some(out) = &a.out else { anyhow::bail!("--branch needs --out, the new run's directory") };
+        let (t, step) = rl::run::branch::branch(from, out, &a.set, a.steps)?;
+        let cfg = t.config();
+        println!(
+            "rl train: branching {} on {} from {} at step {step} to {} (seed {}{}), into {}/",
+            cfg.algo,
+            cfg.env,
+            from.display(),
+            cfg.steps,
+            cfg.seed,
+            if a.set.is_empty() { String::new() } else { format!("; {}", a.set.join(" ")) },
+            out.display()
+        );
+        t
+    } else if let Some(dir) = &a.resume {
         let others = [
             ("--env", a.env.is_some()),
             ("--algo", a.algo.is_some()),

@@ -73,6 +73,25 @@ pub fn write_checkpoint(out: &Path, fill: impl FnOnce(&Path) -> Result<()>) -> R
     Ok(())
 }
 
+/// Keep a copy of `out/checkpoint/` as `out/checkpoints/STEP/` (written as `STEP.new/` and
+/// renamed, so a kept checkpoint is whole or absent): a point `rl train --branch` can start from.
+pub fn keep_checkpoint(out: &Path, step: usize) -> Result<()> {
+    let root = out.join("checkpoints");
+    let (new, kept) = (root.join(format!("{step}.new")), root.join(step.to_string()));
+    for d in [&new, &kept] {
+        if d.exists() {
+            std::fs::remove_dir_all(d).with_context(|| format!("cannot replace {}", d.display()))?;
+        }
+    }
+    std::fs::create_dir_all(&new).with_context(|| format!("cannot create {}", new.display()))?;
+    for entry in std::fs::read_dir(out.join("checkpoint"))? {
+        let entry = entry?;
+        std::fs::copy(entry.path(), new.join(entry.file_name()))
+            .with_context(|| format!("cannot copy {} into {}", entry.path().display(), new.display()))?;
+    }
+    std::fs::rename(&new, &kept).with_context(|| format!("cannot rename {} to {}", new.display(), kept.display()))
+}
+
 /// Keep the rows up to `step` of `out/metrics.csv` under today's `header` (rewritten
 /// atomically).
 pub fn truncate_metrics(out: &Path, step: usize, header: &str) -> Result<()> {

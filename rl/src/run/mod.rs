@@ -4,6 +4,7 @@
 //! (`policy.safetensors`, `best.safetensors`), checkpoint ([`state`], [`dir`]) and stop cleanly
 //! on Ctrl-C.
 
+pub mod branch;
 pub mod consistency;
 pub mod dir;
 pub mod log;
@@ -402,6 +403,11 @@ impl Trainer {
             if step >= self.next_ckpt {
                 dir::advance_past(&mut self.next_ckpt, step, cfg.checkpoint_every);
                 self.write_checkpoint(log.wall_s())?;
+                // The first scheduled checkpoint at or after a multiple of the keep interval (a
+                // step of `envs` env steps passes it by less than `envs`).
+                if cfg.checkpoint_keep_every > 0 && step % cfg.checkpoint_keep_every < cfg.envs {
+                    dir::keep_checkpoint(&self.out, step)?;
+                }
             }
             if stop_now {
                 interrupted = true;
@@ -421,10 +427,15 @@ impl Trainer {
     }
 
     /// Write `out/checkpoint/` (see [`dir::write_checkpoint`]): the exported policy, the learner
-    /// (learner.safetensors; buffer.bin off-policy) and state.json.
+    /// (learner.safetensors; buffer.bin off-policy), state.json, and a copy of the best policy so
+    /// far (best.safetensors, so that a branch from the checkpoint has the best of its own past).
     fn write_checkpoint(&self, wall_s: f64) -> Result<()> {
         dir::write_checkpoint(&self.out, |ckpt| {
             self.collector.export().save(&ckpt.join("policy.safetensors"))?;
+            let best = self.out.join("best.safetensors");
+            if best.is_file() {
+                std::fs::copy(&best, ckpt.join("best.safetensors")).context("best.safetensors")?;
+            }
             let collected = self.collector.save(ckpt)?;
             let st = RunState::new(
                 &self.cfg,
