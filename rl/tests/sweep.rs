@@ -129,3 +129,23 @@ fn bad_plans_are_refused_by_name() {
     assert!(!d.join("r").exists(), "no run started from a bad plan");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// Every committed plan in plans/ names runs whose configurations validate (`--dry-run` builds
+/// each run's config and starts nothing): a key renamed or a value refused in the code fails here,
+/// not hours into a sweep.
+#[test]
+fn every_committed_plan_validates() {
+    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../plans"));
+    let mut plans: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    plans.sort();
+    assert!(plans.len() >= 10, "{plans:?}");
+    for p in plans {
+        let o = rl(&["sweep", p.to_str().unwrap(), "--dry-run"]);
+        assert!(o.status.success(), "{}: {}", p.display(), text(&o));
+        assert!(String::from_utf8_lossy(&o.stdout).contains("rl train --env"), "{}: {}", p.display(), text(&o));
+    }
+}
