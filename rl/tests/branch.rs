@@ -123,6 +123,10 @@ fn a_branch_continues_its_source_or_departs_from_it() {
     assert!(e.contains("not empty"), "{e}");
     let e = err(&["train", "--branch", &kept800, "--out", &fresh, "--steps", "800"]);
     assert!(e.contains("at step 800"), "{e}");
+    // A changed key the checkpoint's learner does not fit is refused, and leaves no directory.
+    let e = err(&["train", "--branch", &kept800, "--out", &fresh, "--set", "otr.hidden=[16, 16]"]);
+    assert!(e.contains("learner.safetensors") || e.contains("shape"), "{e}");
+    assert!(!tmp.join("fresh").exists(), "a branch that could not start left its directory");
     let e = err(&["train", "--branch", &s(&tmp), "--out", &fresh]);
     assert!(e.contains("no checkpoint/state.json"), "{e}");
     assert!(!tmp.join("fresh").exists(), "a refused branch left a directory");

@@ -6,6 +6,7 @@
 use super::dir;
 use super::state::RunState;
 use super::Trainer;
+use crate::config::TrainConfig;
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -73,6 +74,20 @@ pub fn branch(from: &Path, out: &Path, settings: &[String], steps: Option<usize>
     if out.exists() && std::fs::read_dir(out)?.next().is_some() {
         bail!("{}: not empty; a branch starts in a new directory", out.display());
     }
+    // A branch that cannot start (a learner the changed keys no longer fit) leaves no directory.
+    start(&point, out, &cfg, settings, step).inspect_err(|_| {
+        let _ = std::fs::remove_dir_all(out);
+    })
+}
+
+/// Fill the empty `out` from the branch point and resume it.
+fn start(
+    point: &BranchPoint,
+    out: &Path,
+    cfg: &TrainConfig,
+    settings: &[String],
+    step: usize,
+) -> Result<(Trainer, usize)> {
     let ckpt = out.join("checkpoint");
     std::fs::create_dir_all(&ckpt).with_context(|| format!("cannot create {}", ckpt.display()))?;
     for entry in std::fs::read_dir(&point.checkpoint)? {
@@ -106,5 +121,7 @@ pub fn branch(from: &Path, out: &Path, settings: &[String], steps: Option<usize>
         "steps": cfg.steps,
     });
     crate::util::write_atomic(&out.join("branch.json"), serde_json::to_string_pretty(&provenance)?.as_bytes())?;
-    Ok((Trainer::resume(out, None)?, step))
+    let trainer = Trainer::resume(out, None)
+        .with_context(|| format!("cannot start a branch from {} with {settings:?}", point.checkpoint.display()))?;
+    Ok((trainer, step))
 }
