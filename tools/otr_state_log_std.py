@@ -1,10 +1,11 @@
 """The spread of an otr run's policy in every state of its replay buffer (numpy only).
 
-  python tools/otr_state_log_std.py RUN_DIR [RUN_DIR ...]
+  python tools/otr_state_log_std.py RUN_DIR|CHECKPOINT_DIR [...]
 
 metrics.csv's `log_std` is the mean over a batch, and `log_std_at_min` counts only outputs at the
 floor (`otr.log_std_min`, -20 by default): neither shows a few states whose spread has collapsed
-far below the rest. This reads RUN_DIR/checkpoint (learner.safetensors: the policy network with
+far below the rest. This reads RUN_DIR/checkpoint, or a checkpoint directory itself such as a
+kept RUN_DIR/checkpoints/STEP (`checkpoint_keep_every`) (learner.safetensors: the policy network with
 its state-dependent log-std head; buffer.bin: the stored observations, in the layout of
 `ReplayBuffer::to_bytes` in rl/src/data/replay.rs) and prints, over every stored state, the
 quantiles of the head's log-std before its clamp, the number of states with a coordinate below
@@ -62,15 +63,25 @@ def buffer_obs(path):
     return np.concatenate(out), obs_dim, act_dim
 
 
-def head_log_std(run):
+def locate(path):
+    """(run directory, checkpoint directory) of a run directory or a checkpoint directory in one."""
+    if not os.path.isfile(os.path.join(path, "state.json")):
+        return path, os.path.join(path, "checkpoint")
+    parent = os.path.dirname(os.path.abspath(path))
+    run = os.path.dirname(parent) if os.path.basename(parent) == "checkpoints" else parent
+    return run, path
+
+
+def head_log_std(path):
+    run, ckpt = locate(path)
     cfg = tomllib.load(open(os.path.join(run, "config.toml"), "rb"))
     otr = cfg.get("otr", {})
     if cfg.get("algo") != "otr" or otr.get("log_std", "state") != "state":
         raise SystemExit(f"{run}: not an otr run with a state-dependent log-std head")
     if otr.get("normalize_obs", False) or otr.get("activation", "relu") != "relu":
         raise SystemExit(f"{run}: only ReLU policies on raw observations are read")
-    params = tensors(os.path.join(run, "checkpoint", "learner.safetensors"))["policy.net.params"]
-    obs, obs_dim, act_dim = buffer_obs(os.path.join(run, "checkpoint", "buffer.bin"))
+    params = tensors(os.path.join(ckpt, "learner.safetensors"))["policy.net.params"]
+    obs, obs_dim, act_dim = buffer_obs(os.path.join(ckpt, "buffer.bin"))
     sizes = [obs_dim, *otr.get("hidden", [256, 256]), 2 * act_dim]
     x, off = obs, 0
     for i, (fan_in, fan_out) in enumerate(zip(sizes, sizes[1:])):
