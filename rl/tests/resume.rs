@@ -114,6 +114,15 @@ fn check_with(algo: &str, extra_otr: &str, tag: &str) -> rl::format::ExportedPol
     } else {
         assert!(kl_max.iter().all(|v| v.is_nan()), "{algo}: kl_max {kl_max:?}");
     }
+    // log_std_low is the lowest pre-clamp log-std of any batch state since the previous row: at
+    // most the last batch's mean, below it, for the two state-dependent heads; NaN for the others.
+    let (mean, low) = (column(&whole, "log_std"), column(&whole, "log_std_low"));
+    assert!(low[0].is_nan(), "{algo}: log_std_low {low:?} before any update");
+    if algo == "otr" || algo == "sac" {
+        assert!(mean.iter().zip(&low).skip(1).all(|(m, l)| l < m), "{algo}: log_std {mean:?}, log_std_low {low:?}");
+    } else {
+        assert!(low.iter().all(|v| v.is_nan()), "{algo}: log_std_low {low:?}");
+    }
     let avg_col = column(&whole, "eval_avg_mean");
     assert!(avg_col.len() == 4 && avg_col.iter().all(|v| v.is_finite()), "{algo}: eval_avg_mean {avg_col:?}");
     let _ = std::fs::remove_dir_all(&tmp);

@@ -347,6 +347,7 @@ impl Otr {
         let mean_log_std = self.policy.mean_log_std(&self.pw, b);
         let (log_std_at_max, log_std_at_min) = self.policy.log_std_at_bounds(&self.pw, b);
         let mu_abs = self.policy.mean_abs_mu(&self.pw, b);
+        let log_std_low = self.pw.log_std_raw_min;
         if tuned_entropy {
             // SAC's dual: minimise -log alpha (log pi + H_target); this step used alpha before it.
             let mut la = [self.log_alpha];
@@ -370,7 +371,7 @@ impl Otr {
             alpha: if tuned_entropy { alpha as f32 } else { f32::NAN },
             step_frac,
         };
-        UpdateStats { q_loss, pi_loss: pi_loss as f32, scale: c, mean_log_std, mean_q, diag }
+        UpdateStats { q_loss, pi_loss: pi_loss as f32, scale: c, mean_log_std, mean_q, diag, log_std_low }
     }
 
     /// The target ratios (eq. 22) of the advantages in `adv` with scale `c`, and the gradient of

@@ -134,6 +134,7 @@ impl Ppo {
             mean_log_std: self.policy.mean_log_std(),
             mean_q: b.mean_value(),
             diag: Default::default(),
+            log_std_low: f32::NAN,
         }
     }
 }

@@ -130,6 +130,7 @@ impl Sac {
         let (pi_loss, mean_q) = self.actor_gradient(&batch.obs, alpha);
         let mean_log_std = self.policy.mean_log_std(&self.pw, b);
         let (log_std_at_max, log_std_at_min) = self.policy.log_std_at_bounds(&self.pw, b);
+        let log_std_low = self.pw.log_std_raw_min;
         let diag = Diagnostics {
             log_std_at_max,
             log_std_at_min,
@@ -140,7 +141,7 @@ impl Sac {
         };
         self.policy.apply_gradients();
         self.critics.polyak(self.cfg.polyak);
-        UpdateStats { q_loss, pi_loss, scale: alpha, mean_log_std, mean_q, diag }
+        UpdateStats { q_loss, pi_loss, scale: alpha, mean_log_std, mean_q, diag, log_std_low }
     }
     /// The actor's loss mean_b [alpha log pi(a|s) - min_i Q_i(s, a)] at the samples `eps`/`act`/
     /// `logp` drawn from the last `dist` on `obs`, and its pathwise gradient (eps fixed) into the

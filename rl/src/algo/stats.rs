@@ -17,6 +17,10 @@ pub struct UpdateStats {
     /// The batch's mean Q (off-policy); the epoch's mean V(s) before the value update (on-policy).
     pub mean_q: f32,
     pub diag: Diagnostics,
+    /// The smallest log-std coordinate of any state in the policy step's batch, before the clamp
+    /// (a state-dependent head: otr, sac; NaN otherwise). metrics.csv's `log_std_low` is the
+    /// smallest of these since the previous row.
+    pub log_std_low: f32,
 }
 
 /// The policy step's diagnostics (metrics.csv's columns after `bytes_per_transition`; NaN where

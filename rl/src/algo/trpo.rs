@@ -172,6 +172,7 @@ impl Trpo {
             mean_log_std: self.policy.mean_log_std(),
             mean_q: b.mean_value(),
             diag: Default::default(),
+            log_std_low: f32::NAN,
         }
     }
 }

@@ -456,6 +456,7 @@ impl TrustPcl {
                 entropy: entropy(&self.policy.log_std),
                 ..Diagnostics::default()
             },
+            log_std_low: f32::NAN,
         }
     }
 }

@@ -79,6 +79,9 @@ pub struct PolicyWorkspace {
     pub log_sigma: Vec<f32>,
     /// Whether each log-std lies inside the clamp (gradients pass only there).
     pub inside: Vec<bool>,
+    /// The smallest log-std coordinate of the last `dist` before the clamp (a state-dependent
+    /// head; NaN otherwise): a state whose spread collapsed, which the batch's mean hides.
+    pub log_std_raw_min: f32,
     /// dL/dmu and dL/dlog_sigma [B, act] accumulated by the algorithm.
     pub d_mu: Vec<f32>,
     pub d_log_sigma: Vec<f32>,
@@ -179,6 +182,7 @@ impl SquashedGaussian {
             mu: vec![0.0; n],
             log_sigma: vec![0.0; n],
             inside: vec![true; n],
+            log_std_raw_min: f32::NAN,
             d_mu: vec![0.0; n],
             d_log_sigma: vec![0.0; n],
             d_out: vec![0.0; max_rows * self.net.out_dim()],
@@ -190,6 +194,7 @@ impl SquashedGaussian {
         let out = self.net.forward(&mut pw.ws, obs);
         let a = self.act_dim;
         let rows = obs.len() / self.net.in_dim();
+        pw.log_std_raw_min = f32::NAN;
         for r in 0..rows {
             for i in 0..a {
                 let k = r * a + i;
@@ -198,6 +203,7 @@ impl SquashedGaussian {
                         pw.mu[k] = out[r * 2 * a + i];
                         let ls = out[r * 2 * a + a + i];
                         pw.inside[k] = (self.log_std_min..=LOG_STD_MAX).contains(&ls);
+                        pw.log_std_raw_min = pw.log_std_raw_min.min(ls);
                         pw.log_sigma[k] = ls.clamp(self.log_std_min, LOG_STD_MAX);
                     }
                     LogStd::StateIndependent { .. } | LogStd::Fixed { .. } => {

@@ -11,10 +11,11 @@ use std::path::Path;
 /// mean Q, `eval_avg_mean`/`eval_avg_std` the evaluation of the policy's running average
 /// (`policy_average`; NaN without one), `kl_max` the largest per-step KL(pi_new || pi_old) of the
 /// gradient steps since the previous row (`kl` is the last step's; NaN for an algorithm without
-/// one) (README, "metrics.csv").
+/// one), `log_std_low` the smallest log-std coordinate before the clamp of any state in those
+/// steps' batches (a state-dependent head: otr, sac; NaN otherwise) (README, "metrics.csv").
 pub const CSV_HEADER: &str = "step,wall_s,eval_mean,eval_std,q_loss,pi_loss,scale,log_std,mean_q,fps,episodes,\
 train_return,bytes_per_transition,adv_max,adv_c_median,log_std_at_max,log_std_at_min,mu_abs,kl,entropy,alpha,step_frac,unstable,\
-eval_avg_mean,eval_avg_std,kl_max";
+eval_avg_mean,eval_avg_std,kl_max,log_std_low";
 
 /// The columns of an on-policy run's `metrics.csv`: where the off-policy header has the critic's
 /// quantities it has the value function's (`v_loss`, `mean_v`) and the policy update's KL.
@@ -58,6 +59,8 @@ pub struct MetricsRow {
     /// The largest per-step KL since the previous row, written last where the family has the
     /// column (off-policy).
     pub kl_max: Option<f32>,
+    /// The smallest batch-state log-std since the previous row, after `kl_max` (off-policy).
+    pub log_std_low: Option<f32>,
 }
 
 impl MetricsRow {
@@ -89,6 +92,9 @@ impl MetricsRow {
         }
         if let Some(kl_max) = self.kl_max {
             write!(w, ",{kl_max:.6e}")?;
+        }
+        if let Some(low) = self.log_std_low {
+            write!(w, ",{low:.6}")?;
         }
         writeln!(w)
     }

@@ -34,7 +34,8 @@ use std::sync::Arc;
 const RECENT_EPISODES: usize = 10;
 
 /// The run's counters: env steps, finished episodes, transitions the instability guard kept
-/// out, the last training returns, and the largest policy-step KL since the last metrics row.
+/// out, the last training returns, and the largest policy-step KL and smallest batch-state
+/// log-std since the last metrics row.
 #[derive(Debug, Clone, Default)]
 pub struct Tally {
     pub step: usize,
@@ -44,6 +45,9 @@ pub struct Tally {
     /// The largest finite per-step KL(pi_new || pi_old) of the gradient steps since the last
     /// row (metrics.csv `kl_max`, off-policy); `None` if none reported one.
     pub kl_max: Option<f32>,
+    /// The smallest pre-clamp log-std coordinate of any batch state of the policy steps since
+    /// the last row (metrics.csv `log_std_low`, off-policy); `None` if none reported one.
+    pub log_std_low: Option<f32>,
 }
 
 impl Tally {
@@ -51,6 +55,13 @@ impl Tally {
     pub fn policy_step_kl(&mut self, kl: f32) {
         if kl.is_finite() {
             self.kl_max = Some(self.kl_max.map_or(kl, |m| m.max(kl)));
+        }
+    }
+
+    /// Count one gradient step's lowest batch-state log-std into `log_std_low` (NaN is not).
+    pub fn policy_step_log_std_low(&mut self, low: f32) {
+        if low.is_finite() {
+            self.log_std_low = Some(self.log_std_low.map_or(low, |m| m.min(low)));
         }
     }
 
@@ -392,9 +403,10 @@ impl Trainer {
                     bytes_per_transition: self.collector.bytes_per_transition(),
                     unstable: tally.dropped,
                     kl_max: (cfg.family() == Family::OffPolicy).then_some(tally.kl_max.unwrap_or(f32::NAN)),
+                    log_std_low: (cfg.family() == Family::OffPolicy).then_some(tally.log_std_low.unwrap_or(f32::NAN)),
                 };
                 log.write(&row, self.best_eval)?;
-                self.collector.tally_mut().kl_max = None;
+                (self.collector.tally_mut().kl_max, self.collector.tally_mut().log_std_low) = (None, None);
                 dir::advance_past(&mut self.next_eval, step, cfg.eval_every);
                 if cfg.stop_at_return.is_some_and(|t| ev.0 >= t) {
                     break;

@@ -157,6 +157,7 @@ impl Collect for OffPolicyCollector {
                 self.buffer.sample(&mut self.upd_rng, bs, &mut self.batch);
                 let st = self.learner.update(&self.batch, &mut self.upd_rng);
                 self.tally.policy_step_kl(st.diag.kl);
+                self.tally.policy_step_log_std_low(st.log_std_low);
                 stats = Some(st);
                 if let Some(avg) = &mut self.average {
                     polyak_update(avg.net.params_mut(), self.learner.policy().net.params(), cfg.policy_average as f32);

@@ -44,6 +44,10 @@ pub struct RunState {
     /// from before the column).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kl_max: Option<f32>,
+    /// The smallest pre-clamp log-std of a batch state since the last metrics row (absent: none,
+    /// or a checkpoint from before the column).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub log_std_low: Option<f32>,
     pub last_eval: Option<(f64, f64)>,
     /// The step of `last_eval` (absent in off-policy checkpoints before the loops were one).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -88,6 +92,7 @@ impl RunState {
             dropped_unstable: tally.dropped,
             recent_returns: tally.recent_returns.iter().copied().collect(),
             kl_max: tally.kl_max,
+            log_std_low: tally.log_std_low,
             last_eval: s.last_eval,
             last_eval_step: s.last_eval_step,
             best_eval: s.best_eval,
@@ -134,6 +139,7 @@ impl RunState {
             dropped: self.dropped_unstable,
             recent_returns: self.recent_returns.iter().copied().collect(),
             kl_max: self.kl_max,
+            log_std_low: self.log_std_low,
         };
         let c = CollectorState {
             act_rng: self.act_rng.clone(),
@@ -170,6 +176,8 @@ pub fn stats_from_state(s: &[Option<f32>]) -> UpdateStats {
         mean_log_std: v(3),
         mean_q: v(4),
         diag: crate::algo::Diagnostics::from_values(d),
+        // A row's low is the tally's (`log_std_low` in state.json), not the last step's.
+        log_std_low: f32::NAN,
     }
 }
 
@@ -185,7 +193,7 @@ mod tests {
         let venv = robots::VecEnv::new(&cfg.env, &cfg.env_kwargs, 1).unwrap();
         use rand::SeedableRng;
         let rng = robots::RngState::of(&rand_chacha::ChaCha8Rng::seed_from_u64(1));
-        for kl_max in [Some(0.25f32), None] {
+        for (kl_max, log_std_low) in [(Some(0.25f32), Some(-7.5f32)), (None, None)] {
             let c = CollectorState { act_rng: rng.clone(), upd_rng: None, normalizer: None, venv: venv.snapshot() };
             let s = Schedule {
                 last_eval: None,
@@ -195,11 +203,12 @@ mod tests {
                 next_ckpt: 3,
                 wall_s: 0.5,
             };
-            let tally = Tally { step: 7, episodes: 2, dropped: 1, recent_returns: [3.0, 4.5].into(), kl_max };
+            let tally =
+                Tally { step: 7, episodes: 2, dropped: 1, recent_returns: [3.0, 4.5].into(), kl_max, log_std_low };
             let st = RunState::new(&cfg, &tally, c, s, &UpdateStats::default());
             let back: RunState = serde_json::from_str(&serde_json::to_string(&st).unwrap()).unwrap();
             let (t, _) = back.split();
-            assert_eq!((t.step, t.episodes, t.dropped, t.kl_max), (7, 2, 1, kl_max));
+            assert_eq!((t.step, t.episodes, t.dropped, t.kl_max, t.log_std_low), (7, 2, 1, kl_max, log_std_low));
             assert_eq!(t.recent_returns, tally.recent_returns);
         }
     }
