@@ -1,4 +1,4 @@
-"""The spread of an otr run's policy in every state of its replay buffer (numpy only).
+"""The spread of an otr run's policy in every state of its replay buffer.
 
   python tools/otr_state_log_std.py RUN_DIR|CHECKPOINT_DIR [...]
 
@@ -14,22 +14,13 @@ Only otr runs with `log_std = "state"`, a ReLU MLP and `normalize_obs = false` a
 """
 
 import argparse
-import json
 import os
 import struct
 import tomllib
 
 import numpy as np
 
-
-def tensors(path):
-    raw = open(path, "rb").read()
-    n = struct.unpack("<Q", raw[:8])[0]
-    header = json.loads(raw[8:8 + n])
-    header.pop("__metadata__", None)
-    data = raw[8 + n:]
-    return {k: np.frombuffer(data[v["data_offsets"][0]:v["data_offsets"][1]], dtype=np.float32)
-            for k, v in header.items()}
+from run_policy_mujoco import read_tensors
 
 
 def buffer_obs(path):
@@ -80,7 +71,7 @@ def head_log_std(path):
         raise SystemExit(f"{run}: not an otr run with a state-dependent log-std head")
     if otr.get("normalize_obs", False) or otr.get("activation", "relu") != "relu":
         raise SystemExit(f"{run}: only ReLU policies on raw observations are read")
-    params = tensors(os.path.join(ckpt, "learner.safetensors"))["policy.net.params"]
+    params = read_tensors(os.path.join(ckpt, "learner.safetensors"))[0]["policy.net.params"]
     obs, obs_dim, act_dim = buffer_obs(os.path.join(ckpt, "buffer.bin"))
     sizes = [obs_dim, *otr.get("hidden", [256, 256]), 2 * act_dim]
     x, off = obs, 0

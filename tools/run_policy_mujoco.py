@@ -14,7 +14,8 @@ import numpy as np
 from common import make
 
 
-def load_policy(path):
+def read_tensors(path):
+    """The f32 tensors of a safetensors file, by name and in their shapes, and its metadata."""
     raw = open(path, "rb").read()
     n = struct.unpack("<Q", raw[:8])[0]
     header = json.loads(raw[8:8 + n])
@@ -22,6 +23,11 @@ def load_policy(path):
     data = raw[8 + n:]
     t = {k: np.frombuffer(data[v["data_offsets"][0]:v["data_offsets"][1]], dtype=np.float32).reshape(v["shape"])
          for k, v in header.items()}
+    return t, meta
+
+
+def load_policy(path):
+    t, meta = read_tensors(path)
     layers = [(t[f"l{i}.weight"], t[f"l{i}.bias"]) for i in range(len(t)) if f"l{i}.weight" in t]
     mu = (t["mu.weight"], t["mu.bias"])
     low, high = np.array(json.loads(meta["action_low"])), np.array(json.loads(meta["action_high"]))

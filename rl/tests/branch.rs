@@ -3,6 +3,9 @@
 //! for bit), a branch with a key changed shares the source's rows to the branch step and then
 //! departs; what a branch may not change, or where it may not go, is refused by name.
 
+mod common;
+
+use common::rows;
 use std::path::Path;
 use std::process::Command;
 
@@ -20,20 +23,6 @@ fn err(args: &[&str]) -> String {
     let out = rl(args);
     assert!(!out.status.success(), "rl {args:?} succeeded");
     String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-/// metrics.csv rows without the wall-clock and fps columns.
-fn rows(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let skip: Vec<usize> =
-        header.iter().enumerate().filter(|(_, h)| ["wall_s", "fps"].contains(h)).map(|(i, _)| i).collect();
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            l.split(',').enumerate().filter(|(i, _)| !skip.contains(i)).map(|(_, v)| v).collect::<Vec<_>>().join(",")
-        })
-        .collect()
 }
 
 fn step_of(row: &str) -> usize {

@@ -4,6 +4,9 @@
 //! two of its updates), with two
 //! vectorised envs mid-episode at the checkpoint.
 
+mod common;
+
+use common::rows;
 use std::path::Path;
 use std::process::Command;
 
@@ -14,20 +17,6 @@ fn rl(args: &[&str]) -> std::process::Output {
 fn ok(args: &[&str]) {
     let out = rl(args);
     assert!(out.status.success(), "rl {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
-}
-
-/// metrics.csv rows (printed to 4-6 decimals) without the wall-clock and fps columns.
-fn rows(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let skip: Vec<usize> =
-        header.iter().enumerate().filter(|(_, h)| ["wall_s", "fps"].contains(h)).map(|(i, _)| i).collect();
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            l.split(',').enumerate().filter(|(i, _)| !skip.contains(i)).map(|(_, v)| v).collect::<Vec<_>>().join(",")
-        })
-        .collect()
 }
 
 /// Make `dir`'s config.toml say seed 5 where its checkpoint is of seed 3: a resume that ignored

@@ -119,15 +119,7 @@ impl Ddpg {
         );
         self.critic_target.polyak_from(&self.critic, cfg.polyak);
         self.actor_target.polyak_from(&self.actor.net, cfg.polyak);
-        UpdateStats {
-            q_loss,
-            pi_loss,
-            scale: f32::NAN,
-            mean_log_std: f32::NAN,
-            mean_q,
-            diag: Default::default(),
-            log_std_low: f32::NAN,
-        }
+        UpdateStats::deterministic(q_loss, pi_loss, mean_q)
     }
 }
 

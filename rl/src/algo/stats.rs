@@ -46,6 +46,22 @@ pub struct Diagnostics {
     pub step_frac: f32,
 }
 
+impl UpdateStats {
+    /// A deterministic policy's update (ddpg, td3): its losses and mean Q, and no scale, spread
+    /// or diagnostics.
+    pub fn deterministic(q_loss: f32, pi_loss: f32, mean_q: f32) -> Self {
+        UpdateStats {
+            q_loss,
+            pi_loss,
+            scale: f32::NAN,
+            mean_log_std: f32::NAN,
+            mean_q,
+            diag: Diagnostics::default(),
+            log_std_low: f32::NAN,
+        }
+    }
+}
+
 impl Diagnostics {
     pub const COLUMNS: [&'static str; 9] = [
         "adv_max",

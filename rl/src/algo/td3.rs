@@ -125,15 +125,7 @@ impl Td3 {
             self.actor_target.polyak_from(&self.actor.net, cfg.polyak);
         }
         let (pi_loss, mean_q) = self.last_actor;
-        UpdateStats {
-            q_loss,
-            pi_loss,
-            scale: f32::NAN,
-            mean_log_std: f32::NAN,
-            mean_q,
-            diag: Default::default(),
-            log_std_low: f32::NAN,
-        }
+        UpdateStats::deterministic(q_loss, pi_loss, mean_q)
     }
 }
 

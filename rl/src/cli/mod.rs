@@ -233,25 +233,35 @@ fn train_config(a: &TrainArgs) -> Result<rl::config::TrainConfig> {
     Ok(cfg)
 }
 
+impl TrainArgs {
+    /// Refuse the first flag that describes a new run, other than `allowed`, given beside `mode`
+    /// (`--resume` or `--branch`, which take the run's description from a run directory).
+    fn refuse_beside(&self, mode: &str, allowed: &[&str], why: &str) -> Result<()> {
+        let given = [
+            ("--resume", self.resume.is_some()),
+            ("--branch", self.branch.is_some()),
+            ("--env", self.env.is_some()),
+            ("--algo", self.algo.is_some()),
+            ("--seed", self.seed.is_some()),
+            ("--out", self.out.is_some()),
+            ("--config", self.config.is_some()),
+            ("--envs", self.envs.is_some()),
+            ("--start-steps", self.start_steps.is_some()),
+            ("--update-after", self.update_after.is_some()),
+            ("--eval-every", self.eval_every.is_some()),
+            ("--print-config", self.print_config),
+            ("--set", !self.set.is_empty()),
+        ];
+        match given.iter().find(|(flag, on)| *on && *flag != mode && !allowed.contains(flag)) {
+            Some((flag, _)) => anyhow::bail!("{flag} cannot be combined with {mode}: {why}"),
+            None => Ok(()),
+        }
+    }
+}
+
 fn train(a: TrainArgs) -> Result<()> {
     let mut trainer = if let Some(from) = &a.branch {
-        let others = [
-            ("--resume", a.resume.is_some()),
-            ("--env", a.env.is_some()),
-            ("--algo", a.algo.is_some()),
-            ("--seed", a.seed.is_some()),
-            ("--config", a.config.is_some()),
-            ("--envs", a.envs.is_some()),
-            ("--start-steps", a.start_steps.is_some()),
-            ("--update-after", a.update_after.is_some()),
-            ("--eval-every", a.eval_every.is_some()),
-            ("--print-config", a.print_config),
-        ];
-        if let Some((flag, _)) = others.iter().find(|(_, given)| *given) {
-            anyhow::bail!(
-                "{flag} cannot be combined with --branch: a branch is its source's run with --set keys changed"
-            );
-        }
+        a.refuse_beside("--branch", &["--out", "--set"], "a branch is its source's run with --set keys changed")?;
         let Some(out) = &a.out else { anyhow::bail!("--branch needs --out, the new run's directory") };
         let (t, step) = rl::run::branch::branch(from, out, &a.set, a.steps)?;
         let cfg = t.config();
@@ -267,22 +277,7 @@ fn train(a: TrainArgs) -> Result<()> {
         );
         t
     } else if let Some(dir) = &a.resume {
-        let others = [
-            ("--env", a.env.is_some()),
-            ("--algo", a.algo.is_some()),
-            ("--seed", a.seed.is_some()),
-            ("--out", a.out.is_some()),
-            ("--config", a.config.is_some()),
-            ("--envs", a.envs.is_some()),
-            ("--start-steps", a.start_steps.is_some()),
-            ("--update-after", a.update_after.is_some()),
-            ("--eval-every", a.eval_every.is_some()),
-            ("--print-config", a.print_config),
-            ("--set", !a.set.is_empty()),
-        ];
-        if let Some((flag, _)) = others.iter().find(|(_, given)| *given) {
-            anyhow::bail!("{flag} cannot be combined with --resume: the run continues with its own config.toml");
-        }
+        a.refuse_beside("--resume", &[], "the run continues with its own config.toml")?;
         let t = rl::run::Trainer::resume(dir, a.steps)?;
         let cfg = t.config();
         println!(

@@ -89,18 +89,11 @@ fn start(
     step: usize,
 ) -> Result<(Trainer, usize)> {
     let ckpt = out.join("checkpoint");
-    std::fs::create_dir_all(&ckpt).with_context(|| format!("cannot create {}", ckpt.display()))?;
     // A running source replaces its checkpoint/ as a whole: its state.json the same before and
     // after the copy says every file came from one checkpoint.
     let state = |dir: &Path| std::fs::read(dir.join("state.json")).context("state.json");
     let before = state(&point.checkpoint)?;
-    for entry in std::fs::read_dir(&point.checkpoint)? {
-        let path = entry?.path();
-        if path.is_file() {
-            std::fs::copy(&path, ckpt.join(path.file_name().unwrap()))
-                .with_context(|| format!("cannot copy {}", path.display()))?;
-        }
-    }
+    dir::copy_files(&point.checkpoint, &ckpt)?;
     if state(&point.checkpoint).ok().as_ref() != Some(&before) || state(&ckpt)? != before {
         bail!(
             "{}: the source wrote a new checkpoint while it was copied; branch again, or from a kept one (checkpoints/STEP)",

@@ -83,13 +83,21 @@ pub fn keep_checkpoint(out: &Path, step: usize) -> Result<()> {
             std::fs::remove_dir_all(d).with_context(|| format!("cannot replace {}", d.display()))?;
         }
     }
-    std::fs::create_dir_all(&new).with_context(|| format!("cannot create {}", new.display()))?;
-    for entry in std::fs::read_dir(out.join("checkpoint"))? {
-        let entry = entry?;
-        std::fs::copy(entry.path(), new.join(entry.file_name()))
-            .with_context(|| format!("cannot copy {} into {}", entry.path().display(), new.display()))?;
-    }
+    copy_files(&out.join("checkpoint"), &new)?;
     std::fs::rename(&new, &kept).with_context(|| format!("cannot rename {} to {}", new.display(), kept.display()))
+}
+
+/// Copy the files of directory `from` (not its subdirectories) into `to`, created if missing.
+pub fn copy_files(from: &Path, to: &Path) -> Result<()> {
+    std::fs::create_dir_all(to).with_context(|| format!("cannot create {}", to.display()))?;
+    for entry in std::fs::read_dir(from).with_context(|| format!("cannot read {}", from.display()))? {
+        let path = entry?.path();
+        if path.is_file() {
+            std::fs::copy(&path, to.join(path.file_name().unwrap()))
+                .with_context(|| format!("cannot copy {} into {}", path.display(), to.display()))?;
+        }
+    }
+    Ok(())
 }
 
 /// Keep the rows up to `step` of `out/metrics.csv` under today's `header` (rewritten
