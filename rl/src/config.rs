@@ -146,10 +146,17 @@ impl TrainConfig {
         toml::from_str(DEFAULT_TOML).expect("the embedded default configuration parses")
     }
 
-    /// The default with a TOML file's keys laid over it.
+    /// The default with a TOML file's keys laid over it. A key of the wrong type or one no
+    /// section has is named with its line in the file (`FILE:LINE: field `otr.lr_pi`: ...`).
     pub fn from_file(path: &str) -> Result<Self> {
         let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {path}"))?;
-        Self::from_toml_over_default(&text).with_context(|| path.to_string())
+        Self::from_toml_over_default(&text).map_err(|e| match e.downcast_ref::<FieldError>() {
+            Some(field) => match field.line_in(&text) {
+                Some(line) => anyhow::anyhow!("{path}:{line}: {field}"),
+                None => anyhow::anyhow!("{path}: {field}"),
+            },
+            None => e.context(path.to_string()),
+        })
     }
 
     pub fn from_toml_over_default(text: &str) -> Result<Self> {
@@ -159,7 +166,7 @@ impl TrainConfig {
             apply_otr_variant(&mut base, name)?;
         }
         merge(&mut base, over);
-        let cfg: TrainConfig = base.try_into()?;
+        let cfg: TrainConfig = serde_path_to_error::deserialize(base).map_err(FieldError::from)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -245,7 +252,9 @@ impl TrainConfig {
             }
             merge(&mut base, over);
         }
-        let cfg: TrainConfig = base.try_into().with_context(|| format!("--set {}", settings.join(" ")))?;
+        let cfg: TrainConfig = serde_path_to_error::deserialize(base)
+            .map_err(FieldError::from)
+            .with_context(|| format!("--set {}", settings.join(" ")))?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -254,6 +263,78 @@ impl TrainConfig {
         toml::to_string(self).expect("config serialises")
     }
 }
+
+/// A configuration key that does not deserialize (a wrong type, or a name no section has): its
+/// path from the document's root and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldError {
+    /// Table keys and array indices, outermost first (`otr`, `hidden`, `1`).
+    pub path: Vec<PathStep>,
+    pub message: String,
+}
+
+/// One step of a [`FieldError`]'s path.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PathStep {
+    Key(String),
+    Index(usize),
+}
+
+impl From<serde_path_to_error::Error<toml::de::Error>> for FieldError {
+    fn from(e: serde_path_to_error::Error<toml::de::Error>) -> Self {
+        use serde_path_to_error::Segment;
+        let path = e
+            .path()
+            .iter()
+            .filter_map(|s| match s {
+                Segment::Map { key } => Some(PathStep::Key(key.clone())),
+                Segment::Seq { index } => Some(PathStep::Index(*index)),
+                Segment::Enum { .. } | Segment::Unknown => None,
+            })
+            .collect();
+        Self { path, message: e.into_inner().message().to_string() }
+    }
+}
+
+impl FieldError {
+    /// The 1-based line of the key (or array element) in the TOML `text` it came from; None if
+    /// the text does not hold it (the key came from the default or a variant's preset).
+    pub fn line_in(&self, text: &str) -> Option<usize> {
+        let doc: toml_edit::ImDocument<String> = text.parse().ok()?;
+        let (last, outer) = self.path.split_last()?;
+        let mut item = doc.as_item();
+        for step in outer {
+            item = match step {
+                PathStep::Key(k) => item.get(k.as_str())?,
+                PathStep::Index(i) => item.get(*i)?,
+            };
+        }
+        let span = match last {
+            PathStep::Key(k) => {
+                let (key, value) = item.as_table_like()?.get_key_value(k)?;
+                key.span().or_else(|| value.span())?
+            }
+            PathStep::Index(i) => item.as_array()?.get(*i)?.span()?,
+        };
+        Some(text[..span.start].matches('\n').count() + 1)
+    }
+}
+
+impl std::fmt::Display for FieldError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let path: Vec<String> = self
+            .path
+            .iter()
+            .map(|s| match s {
+                PathStep::Key(k) => k.clone(),
+                PathStep::Index(i) => i.to_string(),
+            })
+            .collect();
+        write!(f, "field `{}`: {}", path.join("."), self.message)
+    }
+}
+
+impl std::error::Error for FieldError {}
 
 fn merge(base: &mut toml::Value, over: toml::Value) {
     match (base, over) {
@@ -287,6 +368,35 @@ mod tests {
         );
         assert_eq!(o.hidden, vec![256, 256]);
         assert_eq!((c.start_steps, c.update_after), (10_000, 1000));
+    }
+
+    #[test]
+    fn a_bad_key_in_a_file_is_named_with_its_line() {
+        let dir = std::env::temp_dir().join(format!("rl-config-line-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let cases = [
+            (
+                "steps = 5\n[otr]\nlr_pi = 1e-3\nn_action_sample = 20\n",
+                ":4: field `otr.n_action_sample`: unknown field",
+            ),
+            ("steps = 5\n\n[otr]\nlr_pi = \"a\"\n", ":4: field `otr.lr_pi`: invalid type: string \"a\""),
+            ("stepz = 5\n", ":1: field `stepz`: unknown field"),
+            ("[sac]\nhidden = [64, \"x\"]\n", ":2: field `sac.hidden.1`: invalid type: string \"x\""),
+            ("otr = { lr_q = true }\n", ":1: field `otr.lr_q`: invalid type: boolean"),
+        ];
+        for (i, (text, want)) in cases.iter().enumerate() {
+            let path = dir.join(format!("c{i}.toml"));
+            std::fs::write(&path, text).unwrap();
+            let path = path.display().to_string();
+            let err = format!("{:#}", TrainConfig::from_file(&path).unwrap_err());
+            assert!(err.starts_with(&format!("{path}{want}")), "{text:?}: {err}");
+        }
+        // A value outside its range is not a type error: the file is named, the check's words say the key.
+        let path = dir.join("range.toml");
+        std::fs::write(&path, "policy_average = 2.0\n").unwrap();
+        let err = format!("{:#}", TrainConfig::from_file(&path.display().to_string()).unwrap_err());
+        assert!(err.contains("range.toml") && err.contains("policy_average"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

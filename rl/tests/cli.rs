@@ -208,7 +208,7 @@ fn every_subcommand_refuses_bad_input_by_name() {
         (vec!["train", "--set", "otr.nope=1", "--out", o], vec!["otr.nope", "unknown field `nope`"]),
         (vec!["train", "--set", "otr.variant=wide", "--out", o], vec!["'wide'", "paper"]),
         (vec!["train", "--config", &missing, "--out", o], vec![&missing, "cannot read"]),
-        (vec!["train", "--config", &bt, "--out", o], vec![&bt, "otr.window"]),
+        (vec!["train", "--config", &bt, "--out", o], vec![&bt, ":3: field `otr.window`"]),
         (vec!["train", "--config", &bs, "--out", o], vec![&bs, "line 2"]),
         (vec!["train", "--resume", &ed], vec![&ed, "config.toml"]),
         (vec!["bench", "sim", "--env", "Nope-v1"], vec!["'Nope-v1'"]),
