@@ -32,7 +32,7 @@ def read_run(d):
     seed = re.search(r"^seed = (\d+)", text, re.M).group(1)
     with open(os.path.join(d, "metrics.csv")) as f:
         rows = [
-            (int(r["step"]), float(r["eval_mean"]), number(r.get("log_std")), number(r.get("kl_max")))
+            (int(r["step"]), float(r["eval_mean"]), number(r.get("kl_max")))
             for r in csv.DictReader(f)
         ]
     variant = re.sub(r"-s\d+", "", os.path.basename(os.path.normpath(d)), count=1)
@@ -102,7 +102,7 @@ def blocks(dirs, every, threshold):
                 cells.append("-")
                 continue
             evals = [r[1] for r in block]
-            kl = sorted(r[3] for r in block if r[3] is not None)
+            kl = [r[2] for r in block if r[2] is not None]
             kl_cell = f"{statistics.median(kl):.2g}" if kl else "-"
             share = sum(e >= threshold for e in evals) / len(evals)
             cells.append(f"{sum(evals) / len(evals):,.0f} / {share:.2f} / {kl_cell}")

@@ -266,7 +266,7 @@ impl TrainConfig {
 
 /// A configuration key that does not deserialize (a wrong type, or a name no section has): its
 /// path from the document's root and why.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug)]
 pub struct FieldError {
     /// Table keys and array indices, outermost first (`otr`, `hidden`, `1`).
     pub path: Vec<PathStep>,
@@ -274,7 +274,7 @@ pub struct FieldError {
 }
 
 /// One step of a [`FieldError`]'s path.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug)]
 pub enum PathStep {
     Key(String),
     Index(usize),
