@@ -480,6 +480,25 @@ mod tests {
         }
     }
 
+    /// `hold` is `anneal` with the rate held at lr_pi for the first half of the run (and so `ent`
+    /// to mid-run; the schedule itself: `the_linear_schedule_ends_at_lr_pi_final` in otr.rs).
+    #[test]
+    fn hold_is_anneal_held_to_mid_run() {
+        let d = TrainConfig::default_config();
+        let at = |v: &str| d.with_settings(&[format!("otr.variant={v}")]).unwrap();
+        let (anneal, hold) = (at("anneal"), at("hold"));
+        let table =
+            |c: &TrainConfig| toml::from_str::<toml::Table>(&c.to_toml()).unwrap()["otr"].as_table().unwrap().clone();
+        let (a, h) = (table(&anneal), table(&hold));
+        let differ: Vec<&str> = a.keys().filter(|k| a.get(*k) != h.get(*k)).map(|k| k.as_str()).collect();
+        assert_eq!(differ, ["lr_hold_fraction", "variant"]);
+        assert_eq!(
+            (hold.otr.lr_schedule.as_str(), hold.otr.lr_hold_fraction, hold.otr.lr_pi_final),
+            ("linear", 0.5, 0.0)
+        );
+        assert_eq!(hold.otr.lr_decay_steps, 0, "the half is of the run's steps");
+    }
+
     #[test]
     fn settings_and_baseline_defaults() {
         let c = TrainConfig::default_config();

@@ -483,6 +483,8 @@ mod tests {
         // `ent` with its rate annealed to 0 is the `anneal` preset (the study's runs of it set the
         // schedule beside `ent`), and labelled so.
         assert_eq!(otr_label(&cfg("otr.lr_schedule=linear otr.lr_pi_final=0")), "otr [anneal]");
+        // The study's held-rate runs set the schedule beside `ent` too: they are the `hold` preset.
+        assert_eq!(otr_label(&cfg("otr.lr_schedule=linear otr.lr_pi_final=0 otr.lr_hold_fraction=0.5")), "otr [hold]");
         // A key a preset leaves to the defaults is a departure from it (the preset as a run gets it).
         assert_eq!(otr_label(&cfg("otr.lr_decay_steps=1000")), "otr [ent, lr_decay_steps=1000]");
         assert_eq!(
