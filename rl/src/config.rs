@@ -462,21 +462,26 @@ mod tests {
         assert_eq!((e.otr.max_kl, e.otr.max_kl_spread, e.otr.entropy.as_str()), (0.0, 0.0, "auto"));
     }
 
+    /// The `[otr]` table a run gets with `otr.variant = v` over the embedded default.
+    fn resolved_otr(v: &str) -> toml::Table {
+        let c = TrainConfig::default_config().with_settings(&[format!("otr.variant={v}")]).unwrap();
+        toml::from_str::<toml::Table>(&c.to_toml()).unwrap()["otr"].as_table().unwrap().clone()
+    }
+
+    /// The keys of `a` whose values `b` does not share.
+    fn differing_keys<'a>(a: &'a toml::Table, b: &toml::Table) -> Vec<&'a str> {
+        a.keys().filter(|k| a.get(*k) != b.get(*k)).map(|k| k.as_str()).collect()
+    }
+
     /// `anneal` is `ent` with the policy's rate falling linearly to 0 over the run and nothing
     /// else, and the presets before it keep Table I's constant rate whatever the embedded default.
     #[test]
     fn anneal_is_ent_with_its_rate_annealed() {
-        let d = TrainConfig::default_config();
-        let at = |v: &str| -> toml::Table {
-            let c = d.with_settings(&[format!("otr.variant={v}")]).unwrap();
-            toml::from_str::<toml::Table>(&c.to_toml()).unwrap()["otr"].as_table().unwrap().clone()
-        };
-        let (ent, anneal) = (at("ent"), at("anneal"));
-        let differ: Vec<&str> = ent.keys().filter(|k| ent.get(*k) != anneal.get(*k)).map(|k| k.as_str()).collect();
-        assert_eq!(differ, ["lr_schedule", "variant"]);
+        let (ent, anneal) = (resolved_otr("ent"), resolved_otr("anneal"));
+        assert_eq!(differing_keys(&ent, &anneal), ["lr_schedule", "variant"]);
         assert_eq!((anneal["lr_pi_final"].as_float(), anneal["lr_hold_fraction"].as_float()), (Some(0.0), Some(0.0)));
         for v in ["paper", "tr", "ent"] {
-            assert_eq!(at(v)["lr_schedule"].as_str(), Some("constant"), "{v}");
+            assert_eq!(resolved_otr(v)["lr_schedule"].as_str(), Some("constant"), "{v}");
         }
     }
 
@@ -484,19 +489,13 @@ mod tests {
     /// to mid-run; the schedule itself: `the_linear_schedule_ends_at_lr_pi_final` in otr.rs).
     #[test]
     fn hold_is_anneal_held_to_mid_run() {
-        let d = TrainConfig::default_config();
-        let at = |v: &str| d.with_settings(&[format!("otr.variant={v}")]).unwrap();
-        let (anneal, hold) = (at("anneal"), at("hold"));
-        let table =
-            |c: &TrainConfig| toml::from_str::<toml::Table>(&c.to_toml()).unwrap()["otr"].as_table().unwrap().clone();
-        let (a, h) = (table(&anneal), table(&hold));
-        let differ: Vec<&str> = a.keys().filter(|k| a.get(*k) != h.get(*k)).map(|k| k.as_str()).collect();
-        assert_eq!(differ, ["lr_hold_fraction", "variant"]);
+        let (anneal, hold) = (resolved_otr("anneal"), resolved_otr("hold"));
+        assert_eq!(differing_keys(&anneal, &hold), ["lr_hold_fraction", "variant"]);
         assert_eq!(
-            (hold.otr.lr_schedule.as_str(), hold.otr.lr_hold_fraction, hold.otr.lr_pi_final),
-            ("linear", 0.5, 0.0)
+            (hold["lr_schedule"].as_str(), hold["lr_hold_fraction"].as_float(), hold["lr_pi_final"].as_float()),
+            (Some("linear"), Some(0.5), Some(0.0))
         );
-        assert_eq!(hold.otr.lr_decay_steps, 0, "the half is of the run's steps");
+        assert_eq!(hold["lr_decay_steps"].as_integer(), Some(0), "the half is of the run's steps");
     }
 
     #[test]
