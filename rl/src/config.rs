@@ -451,13 +451,8 @@ mod tests {
     /// two is one of the bound alone.
     #[test]
     fn ent_is_tr_without_the_bounds() {
-        let (tr, ent) = (otr_variant("tr").unwrap(), otr_variant("ent").unwrap());
-        let (tr, ent) = (tr.as_table().unwrap(), ent.as_table().unwrap());
-        let mut keys: Vec<&String> = tr.keys().chain(ent.keys()).collect();
-        keys.sort();
-        keys.dedup();
-        let differ: Vec<&str> = keys.into_iter().filter(|k| tr.get(*k) != ent.get(*k)).map(|k| k.as_str()).collect();
-        assert_eq!(differ, ["max_kl", "max_kl_spread", "variant"]);
+        let (tr, ent) = (resolved_otr("tr"), resolved_otr("ent"));
+        assert_eq!(differing_keys(&tr, &ent), ["max_kl", "max_kl_spread", "variant"]);
         let e = TrainConfig::default_config().with_settings(&["otr.variant=ent".into()]).unwrap();
         assert_eq!((e.otr.max_kl, e.otr.max_kl_spread, e.otr.entropy.as_str()), (0.0, 0.0, "auto"));
     }
