@@ -426,7 +426,7 @@ mod tests {
     }
 
     /// The embedded `[otr]` is the preset it names, key for key, and the paper's variant differs
-    /// from it in what README says (the entropy term, the inward clamp, N).
+    /// from it in what README says (the entropy term, the inward clamp, N, the rate's schedule).
     #[test]
     fn default_otr_is_its_named_preset() {
         let d = TrainConfig::default_config();
@@ -443,7 +443,8 @@ mod tests {
             ),
             (0.0, "none", false, 50, "constant")
         );
-        assert_eq!((d.otr.variant.as_str(), d.otr.entropy.as_str(), d.otr.clamp_inward), ("ent", "auto", true));
+        assert_eq!((d.otr.variant.as_str(), d.otr.entropy.as_str(), d.otr.clamp_inward), ("hold", "auto", true));
+        assert_eq!((d.otr.lr_schedule.as_str(), d.otr.lr_hold_fraction, d.otr.lr_pi_final), ("linear", 0.5, 0.0));
         assert_eq!((d.otr.max_kl, d.otr.max_kl_spread, d.otr.n_action_samples), (0.0, 0.0, 20));
     }
 
@@ -469,14 +470,18 @@ mod tests {
     }
 
     /// `anneal` is `ent` with the policy's rate falling linearly to 0 over the run and nothing
-    /// else, and the presets before it keep Table I's constant rate whatever the embedded default.
+    /// else, and the presets before it fix Table I's constant rate (every schedule key) whatever
+    /// the embedded default.
     #[test]
     fn anneal_is_ent_with_its_rate_annealed() {
         let (ent, anneal) = (resolved_otr("ent"), resolved_otr("anneal"));
         assert_eq!(differing_keys(&ent, &anneal), ["lr_schedule", "variant"]);
         assert_eq!((anneal["lr_pi_final"].as_float(), anneal["lr_hold_fraction"].as_float()), (Some(0.0), Some(0.0)));
         for v in ["paper", "tr", "ent"] {
-            assert_eq!(resolved_otr(v)["lr_schedule"].as_str(), Some("constant"), "{v}");
+            let t = resolved_otr(v);
+            let schedule =
+                ["lr_schedule", "lr_pi_final", "lr_decay_steps", "lr_hold_fraction"].map(|k| t[k].to_string());
+            assert_eq!(schedule, ["\"constant\"", "0.0", "0", "0.0"], "{v}");
         }
     }
 

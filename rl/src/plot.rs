@@ -469,7 +469,7 @@ mod tests {
                 .unwrap();
             toml::from_str::<toml::Value>(&c.to_toml()).unwrap()["otr"].clone()
         };
-        assert_eq!(otr_label(&cfg("seed=2")), "otr [ent]");
+        assert_eq!(otr_label(&cfg("seed=2")), "otr [hold]");
         assert_eq!(otr_label(&cfg("otr.variant=tr otr.entropy=none")), "otr [tr, entropy=\"none\"]");
         assert_eq!(otr_label(&cfg("otr.variant=paper")), "otr [paper]");
         // f32 keys are written widened (0.009999999776482582): the label shows them short.
@@ -477,16 +477,20 @@ mod tests {
         assert_eq!(otr_label(&cfg("otr.variant=tr otr.max_kl=0")), "otr [tr, max_kl=0.0]");
         // tr without both bounds is the `ent` preset, and is labelled so; ent with both is `tr`.
         assert_eq!(otr_label(&cfg("otr.variant=tr otr.max_kl=0 otr.max_kl_spread=0")), "otr [ent]");
-        assert_eq!(otr_label(&cfg("otr.max_kl=0.001 otr.max_kl_spread=0.0001")), "otr [tr]");
+        assert_eq!(otr_label(&cfg("otr.variant=ent otr.max_kl=0.001 otr.max_kl_spread=0.0001")), "otr [tr]");
         assert_eq!(otr_label(&cfg("otr.variant=ent")), "otr [ent]");
         assert_eq!(otr_label(&cfg("otr.variant=ent otr.entropy=none")), "otr [ent, entropy=\"none\"]");
         // `ent` with its rate annealed to 0 is the `anneal` preset (the study's runs of it set the
         // schedule beside `ent`), and labelled so.
-        assert_eq!(otr_label(&cfg("otr.lr_schedule=linear otr.lr_pi_final=0")), "otr [anneal]");
+        assert_eq!(otr_label(&cfg("otr.variant=ent otr.lr_schedule=linear otr.lr_pi_final=0")), "otr [anneal]");
         // The study's held-rate runs set the schedule beside `ent` too: they are the `hold` preset.
-        assert_eq!(otr_label(&cfg("otr.lr_schedule=linear otr.lr_pi_final=0 otr.lr_hold_fraction=0.5")), "otr [hold]");
+        assert_eq!(
+            otr_label(&cfg("otr.variant=ent otr.lr_schedule=linear otr.lr_pi_final=0 otr.lr_hold_fraction=0.5")),
+            "otr [hold]"
+        );
         // A key a preset leaves to the defaults is a departure from it (the preset as a run gets it).
-        assert_eq!(otr_label(&cfg("otr.lr_decay_steps=1000")), "otr [ent, lr_decay_steps=1000]");
+        assert_eq!(otr_label(&cfg("otr.variant=ent otr.lr_decay_steps=1000")), "otr [ent, lr_decay_steps=1000]");
+        assert_eq!(otr_label(&cfg("otr.lr_hold_fraction=0.25")), "otr [hold, lr_hold_fraction=0.25]");
         assert_eq!(
             otr_label(&cfg("otr.variant=tr otr.lr_schedule=linear otr.lr_pi_final=0.0001")),
             "otr [tr, lr_pi_final=0.0001, lr_schedule=\"linear\"]"

@@ -2,7 +2,7 @@
 //! InvertedPendulum-v4 on seeds 1 and 2, within a budget of env steps per algorithm
 //! (`start_steps` 1000; evaluation every 1000 steps over 10 deterministic episodes; the run stops
 //! at the first evaluation >= 900), and the run directory has its files. otr runs its default
-//! configuration (the `ent` variant, 256x256 networks); the baselines and trust-pcl run their
+//! configuration (the `hold` variant, 256x256 networks); the baselines and trust-pcl run their
 //! defaults with 64x64 networks: the update is the same code at any width, and at 256x256 they
 //! cost ~10x more per step (sac, td3 and ddpg took ~1000 of learn.rs's ~1100 s on a Zen 1 with
 //! them), while otr's learning test is the one issue 14 asks for as configured.
@@ -83,8 +83,8 @@ fn trust_pcl_learns_inverted_pendulum_seed_2() {
     learns_with("trust-pcl", 2, 210_000, &small("trust-pcl"));
 }
 
-// otr's default (the `ent` variant, 256x256): solved at 3k / 10k steps (the `tr` variant, the
-// default before 2026-12-20: 7k / 8k).
+// otr's default (the `hold` variant, 256x256; held at lr_pi to 7.5k of the 15k): solved at 3k / 9k
+// steps (`ent`, the default from 2026-12-20: 3k / 10k; `tr`, the default before: 7k / 8k).
 #[test]
 fn otr_learns_inverted_pendulum_seed_1() {
     learns("otr", 1, 15_000);
