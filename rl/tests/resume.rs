@@ -148,12 +148,15 @@ fn no_policy_average_writes_nan_and_no_file() {
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
-/// otr resumes exactly at its constant rate and under a linear learning-rate schedule over a fixed
+/// otr resumes exactly at a constant rate and under a linear learning-rate schedule over a fixed
 /// horizon, held for a share of it (which continues where the checkpoint left it, whatever `--steps`
 /// each part was given; the run's config.toml carries the schedule's keys to the resumed part).
+/// The default's schedule spans the run's steps (`lr_decay_steps = 0`), so a run of 800 extended
+/// to 1600 is not the run of 1600: tests/branch.rs continues one from a checkpoint at the same
+/// total, and the note below says so on an extension.
 #[test]
 fn otr_resume_takes_the_same_next_steps() {
-    let constant = check_with("otr", "", "");
+    let constant = check_with("otr", "lr_schedule = \"constant\"\n", "");
     let linear = check_with(
         "otr",
         "lr_schedule = \"linear\"\nlr_pi_final = 0.0001\nlr_decay_steps = 1600\nlr_hold_fraction = 0.375\n",
@@ -276,5 +279,29 @@ fn resume_refuses_bad_input() {
     let out = rl(&["train", "--resume", tmp.to_str().unwrap(), "--seed", "4"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--seed cannot be combined with --resume"));
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// Extending a run of the default (`hold`, whose schedule spans the run's steps) says on stderr
+/// that the schedule's horizon moves; a resume at the same total says nothing of it.
+#[test]
+fn otr_resume_with_another_total_says_the_schedule_moves() {
+    let tmp = std::env::temp_dir().join(format!("rl-resume-horizon-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let run = tmp.join("run");
+    let sets = "start_steps=200 update_after=200 eval_every=300 eval_episodes=1 otr.hidden=[16,16] \
+                otr.batch_size=16 otr.n_action_samples=4";
+    let mut args = vec!["train", "--env", "InvertedPendulum-v4", "--algo", "otr", "--steps", "400", "--quiet"];
+    args.extend(["--out", run.to_str().unwrap()]);
+    args.extend(sets.split_whitespace().flat_map(|s| ["--set", s]));
+    ok(&args);
+    let resume = |steps: &str| rl(&["train", "--resume", run.to_str().unwrap(), "--steps", steps, "--quiet"]);
+    let same = resume("400");
+    assert!(same.status.success(), "{}", String::from_utf8_lossy(&same.stderr));
+    assert!(!String::from_utf8_lossy(&same.stderr).contains("schedule"), "{}", String::from_utf8_lossy(&same.stderr));
+    let longer = resume("600");
+    let err = String::from_utf8_lossy(&longer.stderr);
+    assert!(longer.status.success(), "{err}");
+    assert!(err.contains("spanned 400 steps and spans 600"), "{err}");
     let _ = std::fs::remove_dir_all(&tmp);
 }

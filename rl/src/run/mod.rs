@@ -293,7 +293,11 @@ impl Trainer {
     /// crash came between the two renames of a checkpoint write), with its own `config.toml`;
     /// `steps` extends (or shortens) the total. metrics.csv keeps its rows up to the checkpoint.
     pub fn resume(out: &Path, steps: Option<usize>) -> Result<Trainer> {
-        let mut cfg = dir::load_config(out, steps)?;
+        let mut cfg = dir::load_config(out, None)?;
+        if let Some(s) = steps.filter(|&s| s != cfg.steps) {
+            note_schedule_horizon(&cfg, s);
+            cfg.steps = s;
+        }
         let ckpt = dir::find_checkpoint(out)?;
         let state_path = ckpt.join("state.json");
         let st = RunState::read(&state_path, &mut cfg)?;
@@ -482,4 +486,19 @@ pub fn default_run_dir(cfg: &TrainConfig) -> PathBuf {
         return base;
     }
     (2..).map(|i| PathBuf::from(format!("{}-{i}", base.display()))).find(|p| !p.exists()).unwrap()
+}
+
+/// A run whose otr learning-rate schedule spans the run's steps (`otr.lr_decay_steps = 0`, as in
+/// the default `hold`) and is resumed with another total: the schedule spans the new total from
+/// here on, so the rate moves at the resume, and stderr says so. Give the first part's total again
+/// to continue it exactly.
+fn note_schedule_horizon(cfg: &TrainConfig, new_steps: usize) {
+    let otr = &cfg.otr;
+    if cfg.algo == crate::algo::Algo::Otr && otr.lr_schedule == "linear" && otr.lr_decay_steps == 0 {
+        eprintln!(
+            "rl train: otr's learning-rate schedule spans the run's steps (otr.lr_decay_steps = 0): \
+             it spanned {} steps and spans {new_steps} from here on, so the rate changes at the resume",
+            cfg.steps
+        );
+    }
 }
