@@ -125,6 +125,15 @@ fn column(dir: &Path, name: &str) -> Vec<f64> {
     text.lines().skip(1).map(|l| l.split(',').nth(i).unwrap().parse().unwrap()).collect()
 }
 
+/// `rl train` of `algo` on InvertedPendulum-v4 for `steps` into `out`, with `sets` (`KEY=VALUE`
+/// separated by spaces) as `--set`s.
+fn small_run<'a>(algo: &'a str, steps: &'a str, out: &'a Path, sets: &'a str) -> Vec<&'a str> {
+    let mut args = vec!["train", "--env", "InvertedPendulum-v4", "--algo", algo, "--steps", steps, "--quiet"];
+    args.extend(["--out", out.to_str().unwrap()]);
+    args.extend(sets.split_whitespace().flat_map(|s| ["--set", s]));
+    args
+}
+
 /// `policy_average = 0` keeps no average: its columns are NaN and no policy_avg.safetensors is
 /// written.
 #[test]
@@ -134,10 +143,7 @@ fn no_policy_average_writes_nan_and_no_file() {
     let out = tmp.join("run");
     let sets = "start_steps=200 update_after=200 eval_every=300 eval_episodes=2 sac.hidden=[16,16] \
                 sac.batch_size=16 policy_average=0";
-    let mut args = vec!["train", "--env", "InvertedPendulum-v4", "--algo", "sac", "--steps", "600", "--quiet"];
-    args.extend(["--out", out.to_str().unwrap()]);
-    args.extend(sets.split_whitespace().flat_map(|s| ["--set", s]));
-    ok(&args);
+    ok(&small_run("sac", "600", &out, sets));
     let avg = column(&out, "eval_avg_mean");
     assert!(avg.len() == 2 && avg.iter().all(|v| v.is_nan()), "{avg:?}");
     assert!(column(&out, "eval_mean").iter().all(|v| v.is_finite()));
@@ -291,10 +297,7 @@ fn otr_resume_with_another_total_says_the_schedule_moves() {
     let run = tmp.join("run");
     let sets = "start_steps=200 update_after=200 eval_every=300 eval_episodes=1 otr.hidden=[16,16] \
                 otr.batch_size=16 otr.n_action_samples=4";
-    let mut args = vec!["train", "--env", "InvertedPendulum-v4", "--algo", "otr", "--steps", "400", "--quiet"];
-    args.extend(["--out", run.to_str().unwrap()]);
-    args.extend(sets.split_whitespace().flat_map(|s| ["--set", s]));
-    ok(&args);
+    ok(&small_run("otr", "400", &run, sets));
     let resume = |steps: &str| rl(&["train", "--resume", run.to_str().unwrap(), "--steps", steps, "--quiet"]);
     let same = resume("400");
     assert!(same.status.success(), "{}", String::from_utf8_lossy(&same.stderr));

@@ -95,8 +95,7 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
             Ok(())
         }
         BenchCmd::Update { run: Some(run), updates, threads, json, .. }
-            if rl::run::dir::load_config(std::path::Path::new(&run), None)?.family()
-                == rl::algo::Family::PathConsistency =>
+            if rl::run::dir::load_config(std::path::Path::new(&run))?.family() == rl::algo::Family::PathConsistency =>
         {
             let (_, core) = rl::run::Trainer::checkpointed_consistency(std::path::Path::new(&run), threads)?;
             time_path_consistency(core, updates, json)

@@ -50,7 +50,7 @@ const FIXED: [&str; 5] = ["env", "env_kwargs", "algo", "seed", "envs"];
 /// the branch came from and what it changed.
 pub fn branch(from: &Path, out: &Path, settings: &[String], steps: Option<usize>) -> Result<(Trainer, usize)> {
     let point = BranchPoint::locate(from)?;
-    let source = dir::load_config(&point.run, None)?;
+    let source = dir::load_config(&point.run)?;
     let mut cfg = source.with_settings(settings)?;
     if let Some(s) = steps {
         cfg.steps = s;

@@ -16,15 +16,10 @@ pub fn create(out: &Path, cfg: &TrainConfig) -> Result<()> {
     crate::util::write_atomic(&out.join("metrics.csv"), format!("{}\n", csv_header(cfg.family())).as_bytes())
 }
 
-/// The run's own configuration (`out/config.toml`), with `steps` replacing its total if given.
-pub fn load_config(out: &Path, steps: Option<usize>) -> Result<TrainConfig> {
+/// The run's own configuration (`out/config.toml`).
+pub fn load_config(out: &Path) -> Result<TrainConfig> {
     let path = out.join("config.toml");
-    let mut cfg = TrainConfig::from_file(&path.to_string_lossy())
-        .with_context(|| format!("{}: not a run directory", out.display()))?;
-    if let Some(s) = steps {
-        cfg.steps = s;
-    }
-    Ok(cfg)
+    TrainConfig::from_file(&path.to_string_lossy()).with_context(|| format!("{}: not a run directory", out.display()))
 }
 
 /// A resumed run continues the checkpoint's run: where config.toml's seed differs from the one

@@ -293,7 +293,7 @@ impl Trainer {
     /// crash came between the two renames of a checkpoint write), with its own `config.toml`;
     /// `steps` extends (or shortens) the total. metrics.csv keeps its rows up to the checkpoint.
     pub fn resume(out: &Path, steps: Option<usize>) -> Result<Trainer> {
-        let mut cfg = dir::load_config(out, None)?;
+        let mut cfg = dir::load_config(out)?;
         if let Some(s) = steps.filter(|&s| s != cfg.steps) {
             note_schedule_horizon(&cfg, s);
             cfg.steps = s;
@@ -332,7 +332,7 @@ impl Trainer {
         out: &Path,
         threads: Option<usize>,
     ) -> Result<(TrainConfig, Box<dyn OffPolicy>, ReplayBuffer)> {
-        let mut cfg = dir::load_config(out, None)?;
+        let mut cfg = dir::load_config(out)?;
         cfg.threads = threads.unwrap_or(cfg.threads);
         if cfg.family() != Family::OffPolicy {
             anyhow::bail!(
@@ -353,7 +353,7 @@ impl Trainer {
     /// the run's configuration, for `rl bench update --run`: reads the run and changes nothing in
     /// it. `threads` replaces the run's learner threads.
     pub fn checkpointed_consistency(out: &Path, threads: Option<usize>) -> Result<(TrainConfig, ConsistencyCollector)> {
-        let mut cfg = dir::load_config(out, None)?;
+        let mut cfg = dir::load_config(out)?;
         cfg.threads = threads.unwrap_or(cfg.threads);
         let ckpt = dir::find_checkpoint(out)?;
         let state_path = ckpt.join("state.json");
