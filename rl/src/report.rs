@@ -68,8 +68,12 @@ pub fn mean_ci(vals: &[f64]) -> (f64, f64) {
 }
 
 /// One run's figures for the table.
+#[derive(Clone)]
 struct RunFigures {
     run: Run,
+    /// The run's curve label before [`label_studies`] and [`plot::keep_seeds_apart`] set it
+    /// apart: what the paper's comparison groups by, wherever the run's directory sits.
+    base_label: String,
     /// The evaluation at each of [`TABLE_STEPS`] the run logged.
     at: BTreeMap<usize, f64>,
     end_step: usize,
@@ -107,6 +111,7 @@ impl RunFigures {
             steps_per_s: end_step as f64 / wall_s.max(1e-9),
             config_diff: config_diff(&config)?,
             env_kwargs: env_kwargs(&config, dir)?,
+            base_label: run.label.clone(),
             run,
         })
     }
@@ -260,14 +265,24 @@ fn paper_method(label: &str, default_variant: &str) -> Option<&'static str> {
 /// them. Nothing when no run is of a paper task.
 fn paper_comparison(page: &mut Page, figs: &[RunFigures], out: &Path) -> Result<()> {
     let default_variant = crate::config::TrainConfig::default_config().otr.variant;
-    // (task index, method, curve label) of each run that belongs to the comparison.
-    let chosen: Vec<(usize, &'static str, &RunFigures)> = figs
+    // (task index, method, run) of each run that belongs to the comparison, labelled by its
+    // base label wherever its directory sits; one run per (task, label, seed), the longest first
+    // (then the first in path order), so a copy of a run in another study is not counted twice.
+    let mut candidates: Vec<(usize, &'static str, RunFigures)> = figs
         .iter()
         .filter_map(|f| {
             let task = (0..PAPER_TASKS.len()).find(|&t| is_paper_task(f, t))?;
-            Some((task, paper_method(&f.run.label, &default_variant)?, f))
+            let method = paper_method(&f.base_label, &default_variant)?;
+            let mut f = f.clone();
+            f.run.label = f.base_label.clone();
+            Some((task, method, f))
         })
         .collect();
+    candidates.sort_by(|(_, _, a), (_, _, b)| b.end_step.cmp(&a.end_step).then_with(|| a.run.dir.cmp(&b.run.dir)));
+    let mut seen = std::collections::HashSet::new();
+    candidates.retain(|(t, _, f)| f.run.seed.is_none() || seen.insert((*t, f.run.label.clone(), f.run.seed)));
+    candidates.sort_by(|(_, _, a), (_, _, b)| a.run.dir.cmp(&b.run.dir));
+    let chosen: Vec<(usize, &'static str, &RunFigures)> = candidates.iter().map(|(t, m, f)| (*t, *m, f)).collect();
     if chosen.is_empty() {
         return Ok(());
     }

@@ -92,6 +92,10 @@ fn report_compares_the_papers_methods_on_its_tasks() {
     otr("swim/otr-paper-s1", 1, "paper", &[10.0, 500.0]);
     fake_run(&r.join("swim/sac-s1"), "Swimmer-v4", "sac", "seed = 1\n", &[10.0, 30.0]);
     fake_run(&r.join("swim/trpo-s1"), "Swimmer-v4", "trpo", "seed = 1\n", &[10.0, 70.0]);
+    // A run in another study of the same task (its env table labels it `sac [other/swim]`) is
+    // still sac's seed 2 here; a shorter copy of otr's seed 1 elsewhere is not a third otr run.
+    fake_run(&r.join("other/swim/sac-s2"), "Swimmer-v4", "sac", "seed = 2\n", &[10.0, 50.0]);
+    otr("other/swim/otr-s1", 1, "hold", &[999.0]);
     fake_run(
         &r.join("swim/ppo-rapier-s1"),
         "Swimmer-v4",
@@ -119,10 +123,11 @@ fn report_compares_the_papers_methods_on_its_tasks() {
         let l = md.lines().find(|l| l.starts_with(&format!("| {task} |"))).unwrap_or_else(|| panic!("{md}"));
         l.split('|').map(|c| c.trim().to_string()).collect::<Vec<_>>()
     };
-    // otr: the two hold seeds (finals 40, 60; the paper variant's 500 left out); trpo 70, sac 30.
+    // otr: the two hold seeds (finals 40, 60; the paper variant's 500 and the shorter copy left
+    // out); trpo 70, sac 30 and 50.
     let swim = row("Swimmer-v4");
     assert_eq!((swim[2].as_str(), swim[3].as_str(), swim[4].as_str()), ("50 / 50 (2)", "70 / 70 (1)", "-"), "{swim:?}");
-    assert_eq!(swim[6], "30 / 30 (1)", "{swim:?}");
+    assert_eq!(swim[6], "40 / 40 (2)", "{swim:?}");
     for (claim, verdict) in [("otr > sac", "yes"), ("otr > trpo", "no"), ("otr > ppo", "not run")] {
         // ppo's only run is on rapier: no paper run.
         assert!(md.contains(&format!("| Swimmer-v4 | {claim} | {verdict} |")), "{claim}: {md}");
