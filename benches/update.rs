@@ -18,7 +18,8 @@ fn updates(c: &mut Criterion) {
         let space = env.action_space();
         let (od, ad) = (env.obs_dim(), env.action_dim());
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-        let mut learner = rl::algo::Learner::off_policy(&cfg, od, &space.low, &space.high, &mut rng).unwrap();
+        let mut learner =
+            rl::algo::Learner::off_policy(&cfg, &cfg.learner_spec(od, &space.low, &space.high, 0), &mut rng).unwrap();
         let mut buf = rl::data::ReplayBuffer::new(10_000, 1, od, ad);
         let (mut obs, _) = env.reset(Some(0));
         for _ in 0..5000 {

@@ -2,77 +2,73 @@
 //! per algorithm with its hyperparameters. The embedded default (`default.toml`) is the main
 //! job's; `--config FILE.toml` overrides it key by key, and command-line flags override both.
 
-use crate::algo::trust_pcl::TrustPclConfig;
-use crate::algo::{ddpg::DdpgConfig, otr::OtrConfig, ppo::PpoConfig, sac::SacConfig, td3::Td3Config, trpo::TrpoConfig};
-use crate::algo::{Algo, EpochSettings, Family};
+use crate::algo::{algorithms, Algo, EpochSettings, Family, LearnerSpec};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
 /// The embedded default configuration.
 pub const DEFAULT_TOML: &str = include_str!("default.toml");
 
-/// A training run's configuration.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TrainConfig {
-    pub env: String,
-    /// Keyword parameters of the env (as `gymnasium.make` kwargs).
-    #[serde(default)]
-    pub env_kwargs: serde_json::Map<String, serde_json::Value>,
-    /// The algorithm (its section below holds its hyperparameters).
-    pub algo: Algo,
-    /// Total env steps.
-    pub steps: usize,
-    pub seed: u64,
-    /// Vectorised env instances.
-    pub envs: usize,
-    /// Uniform random actions for the first `start_steps` env steps.
-    pub start_steps: usize,
-    /// No gradient step before this many env steps.
-    pub update_after: usize,
-    /// Gradient steps per env step.
-    pub updates_per_step: usize,
-    /// The gradient steps of `update_every` env steps are taken together after them (Spinning
-    /// Up's loop and the otr author's: 50); 1 takes them one per env step, as Algorithm 1.
-    #[serde(default = "one")]
-    pub update_every: usize,
-    pub eval_every: usize,
-    pub eval_episodes: usize,
-    pub checkpoint_every: usize,
-    /// Also keep the checkpoint written at each multiple of this many env steps, as
-    /// `DIR/checkpoints/STEP/` (0: none): the points `rl train --branch` can start a variant from.
-    /// A multiple of `checkpoint_every`.
-    #[serde(default)]
-    pub checkpoint_keep_every: usize,
-    /// Replay capacity of the off-policy algorithms (trust-pcl has its own, `trust-pcl.buffer_size`).
-    pub buffer_size: usize,
-    /// Threads for the matrix products (0: all cores).
-    pub threads: usize,
-    /// Stop as soon as an evaluation's mean return reaches this (none: run all steps).
-    #[serde(default)]
-    pub stop_at_return: Option<f64>,
-    /// Off-policy runs: the Polyak factor beta of a running average of the policy's network,
-    /// `avg = beta * avg + (1 - beta) * theta` after every gradient step. The average is evaluated
-    /// beside the policy at every evaluation (metrics.csv `eval_avg_mean`, `eval_avg_std`) and
-    /// exported as `policy_avg.safetensors`; it never acts or learns. 0 keeps none (and a run
-    /// whose config.toml predates the key).
-    #[serde(default)]
-    pub policy_average: f64,
-    #[serde(default)]
-    pub otr: OtrConfig,
-    #[serde(default)]
-    pub sac: SacConfig,
-    #[serde(default)]
-    pub td3: Td3Config,
-    #[serde(default)]
-    pub ddpg: DdpgConfig,
-    #[serde(default)]
-    pub ppo: PpoConfig,
-    #[serde(default)]
-    pub trpo: TrpoConfig,
-    #[serde(default, rename = "trust-pcl")]
-    pub trust_pcl: TrustPclConfig,
+// `TrainConfig` is made from the algorithm table (algo/registry.rs): the run's keys below, then
+// one section per algorithm, `[NAME]` in the file.
+macro_rules! train_config {
+    ($($variant:ident $name:literal $family:ident $learner:ty, $field:ident: $config:ty;)*) => {
+        /// A training run's configuration.
+        #[derive(Debug, Clone, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct TrainConfig {
+            pub env: String,
+            /// Keyword parameters of the env (as `gymnasium.make` kwargs).
+            #[serde(default)]
+            pub env_kwargs: serde_json::Map<String, serde_json::Value>,
+            /// The algorithm (its section below holds its hyperparameters).
+            pub algo: Algo,
+            /// Total env steps.
+            pub steps: usize,
+            pub seed: u64,
+            /// Vectorised env instances.
+            pub envs: usize,
+            /// Uniform random actions for the first `start_steps` env steps.
+            pub start_steps: usize,
+            /// No gradient step before this many env steps.
+            pub update_after: usize,
+            /// Gradient steps per env step.
+            pub updates_per_step: usize,
+            /// The gradient steps of `update_every` env steps are taken together after them (Spinning
+            /// Up's loop and the otr author's: 50); 1 takes them one per env step, as Algorithm 1.
+            #[serde(default = "one")]
+            pub update_every: usize,
+            pub eval_every: usize,
+            pub eval_episodes: usize,
+            pub checkpoint_every: usize,
+            /// Also keep the checkpoint written at each multiple of this many env steps, as
+            /// `DIR/checkpoints/STEP/` (0: none): the points `rl train --branch` can start a variant from.
+            /// A multiple of `checkpoint_every`.
+            #[serde(default)]
+            pub checkpoint_keep_every: usize,
+            /// Replay capacity of the off-policy algorithms (trust-pcl has its own, `trust-pcl.buffer_size`).
+            pub buffer_size: usize,
+            /// Threads for the matrix products (0: all cores).
+            pub threads: usize,
+            /// Stop as soon as an evaluation's mean return reaches this (none: run all steps).
+            #[serde(default)]
+            pub stop_at_return: Option<f64>,
+            /// Off-policy runs: the Polyak factor beta of a running average of the policy's network,
+            /// `avg = beta * avg + (1 - beta) * theta` after every gradient step. The average is evaluated
+            /// beside the policy at every evaluation (metrics.csv `eval_avg_mean`, `eval_avg_std`) and
+            /// exported as `policy_avg.safetensors`; it never acts or learns. 0 keeps none (and a run
+            /// whose config.toml predates the key).
+            #[serde(default)]
+            pub policy_average: f64,
+            $(
+                #[doc = concat!("`[", $name, "]`: the hyperparameters of `--algo ", $name, "`.")]
+                #[serde(default, rename = $name)]
+                pub $field: $config,
+            )*
+        }
+    };
 }
+algorithms!(train_config);
 
 fn one() -> usize {
     1
@@ -89,9 +85,13 @@ fn apply_preset(base: &mut toml::Value, algo: Algo, name: &str) -> Result<bool> 
 }
 
 /// The text of `rl train --help` after the flags: every hyperparameter key per algorithm with
-/// its default, from the embedded default configuration.
+/// its default, from the embedded default configuration (a section it leaves out has its
+/// type's defaults).
 pub fn hyperparameter_help() -> String {
-    let base: toml::Value = toml::from_str(DEFAULT_TOML).expect("the embedded default configuration parses");
+    // The file's values as written (f32 keys read back as f64 would show their rounding), over
+    // the types' defaults for a section the file leaves out.
+    let mut base = toml::Value::try_from(TrainConfig::default_config()).expect("the default configuration serialises");
+    merge(&mut base, toml::from_str(DEFAULT_TOML).expect("the embedded default configuration parses"));
     let mut out = String::from(
         "Hyperparameters (config keys with their defaults; set them in --config FILE.toml or with --set ALGO.KEY=VALUE):\n",
     );
@@ -155,6 +155,12 @@ impl TrainConfig {
         }
     }
 
+    /// What this run's learner is built for: an env of `obs_dim` observations and the action box
+    /// [`low`, `high`], on-policy updates of up to `rows` rows, the run's threads.
+    pub fn learner_spec<'a>(&self, obs_dim: usize, low: &'a [f64], high: &'a [f64], rows: usize) -> LearnerSpec<'a> {
+        LearnerSpec { obs_dim, low, high, rows, threads: self.learner_threads() }
+    }
+
     /// The epoch settings of an on-policy algorithm (None for the off-policy ones).
     pub fn epoch_settings(&self) -> Option<EpochSettings> {
         self.algo.section(self).epoch()
@@ -196,9 +202,6 @@ impl TrainConfig {
         }
         if self.batch_size() == 0 {
             bail!("{}: batch_size / steps_per_epoch must be positive", self.algo);
-        }
-        if self.algo == Algo::Td3 && self.td3.policy_delay == 0 {
-            bail!("td3.policy_delay must be positive");
         }
         Ok(())
     }

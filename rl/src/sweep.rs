@@ -110,7 +110,7 @@ impl RunSpec {
     }
 
     pub fn status(&self) -> RunStatus {
-        let step = crate::run::dir::find_checkpoint(&self.dir)
+        let step = crate::run::checkpoint::find_checkpoint(&self.dir)
             .ok()
             .and_then(|c| std::fs::read_to_string(c.join("state.json")).ok())
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())

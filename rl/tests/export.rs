@@ -95,9 +95,12 @@ fn off_policy_exports_act_as_the_trainer_does() {
         let cfg = TrainConfig::default_config().with_settings(&[format!("algo={algo}"), format!("env={env}")]).unwrap();
         let e = robots::make(env, &Default::default()).unwrap();
         let (od, space) = (e.obs_dim(), e.action_space().clone());
-        let learner =
-            rl::algo::Learner::off_policy(&cfg, od, &space.low, &space.high, &mut ChaCha8Rng::seed_from_u64(1))
-                .unwrap();
+        let learner = rl::algo::Learner::off_policy(
+            &cfg,
+            &cfg.learner_spec(od, &space.low, &space.high, 0),
+            &mut ChaCha8Rng::seed_from_u64(1),
+        )
+        .unwrap();
         let policy = learner.policy();
         let rows = 16;
         let mut rng = ChaCha8Rng::seed_from_u64(2);

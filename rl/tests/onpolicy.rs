@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rl::algo::ppo::clipped_surrogate;
 use rl::algo::trpo::{conjugate_gradient, CgWorkspace, Trpo, TrpoConfig};
-use rl::algo::ValueFunction;
+use rl::algo::{LearnerSpec, ValueFunction};
 use rl::config::TrainConfig;
 use rl::data::EpochBatch;
 use rl::policy::diag::{kl, log_prob, DiagGaussian};
@@ -186,7 +186,12 @@ fn one_trpo_step_stays_in_the_trust_region_and_improves_the_surrogate() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let cfg = TrpoConfig { hidden: vec![16, 16], train_v_iters: 5, ..TrpoConfig::default() };
     let (od, ad, n) = (4, 2, 256);
-    let mut trpo = Trpo::new(cfg.clone(), od, &[-1.0; 2], &[1.0; 2], n, 1, &mut rng);
+    let mut trpo = Trpo::new(
+        cfg.clone(),
+        &LearnerSpec { obs_dim: od, low: &[-1.0; 2], high: &[1.0; 2], rows: n, threads: 1 },
+        &mut rng,
+    )
+    .unwrap();
     let batch = random_batch(&trpo.policy, &mut trpo.vf, n, &mut rng);
     let old = trpo.policy.clone();
     let mut gw = old.workspace(n, 1);

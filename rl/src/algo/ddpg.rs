@@ -56,7 +56,8 @@ pub struct Ddpg {
 }
 
 impl Ddpg {
-    pub fn new(cfg: DdpgConfig, obs_dim: usize, low: &[f64], high: &[f64], rng: &mut impl Rng) -> Self {
+    pub fn new(cfg: DdpgConfig, spec: &super::LearnerSpec, rng: &mut impl Rng) -> anyhow::Result<Self> {
+        let (obs_dim, low, high) = (spec.obs_dim, spec.low, spec.high);
         let act_dim = low.len();
         let actor = SquashedGaussian::new(obs_dim, &cfg.hidden, low, high, LogStd::Deterministic, cfg.pi_lr, rng);
         let mut sizes = vec![obs_dim + act_dim];
@@ -64,7 +65,7 @@ impl Ddpg {
         sizes.push(1);
         let critic = Mlp::new(&sizes, Activation::Relu, Activation::Identity, rng);
         let b = cfg.batch_size;
-        Ddpg {
+        Ok(Ddpg {
             actor_target: actor.net.clone(),
             critic_target: critic.clone(),
             critic_opt: Adam::new(critic.n_params(), AdamConfig::with_lr(cfg.q_lr)),
@@ -78,7 +79,7 @@ impl Ddpg {
             cfg,
             actor,
             critic,
-        }
+        })
     }
 
     /// Exploration: mu(s) + N(0, act_noise^2) per coordinate, clipped to the bounds.

@@ -24,6 +24,7 @@ pub mod value;
 #[cfg(test)]
 pub(crate) mod testutil;
 
+pub(crate) use registry::algorithms;
 pub use registry::{Algo, Family, Learner};
 pub use stats::{Diagnostics, UpdateStats};
 pub use trust_pcl::TrustPcl;
@@ -63,6 +64,36 @@ pub trait AlgoConfig {
     fn windows(&self) -> Option<WindowSettings> {
         None
     }
+    /// The section's keys of the preset `name` (`SECTION.variant`), for algorithms that have
+    /// presets; None (the default) where `variant` is not a key.
+    fn preset(_name: &str) -> Option<anyhow::Result<toml::Value>>
+    where
+        Self: Sized,
+    {
+        None
+    }
+    /// A run's curve label from its config.toml's section `table` where it says more than the
+    /// algorithm's name (a preset and the keys that depart from it); None (the default): the name.
+    fn label(_table: &toml::Value) -> Option<String>
+    where
+        Self: Sized,
+    {
+        None
+    }
+}
+
+/// What a learner is built for: its env's observation size and action box, and what the run
+/// gives it. Every algorithm's constructor takes it: `new(config, &LearnerSpec, rng)`.
+#[derive(Debug, Clone, Copy)]
+pub struct LearnerSpec<'a> {
+    pub obs_dim: usize,
+    /// The action box, per coordinate.
+    pub low: &'a [f64],
+    pub high: &'a [f64],
+    /// The most rows an on-policy update takes (the epoch's transitions); unused by the others.
+    pub rows: usize,
+    /// Threads of the matrix products.
+    pub threads: usize,
 }
 
 /// How a path-consistency algorithm's experience is stored and replayed (its section's keys).

@@ -66,21 +66,14 @@ pub struct Ppo {
 }
 
 impl Ppo {
-    /// Networks for `obs_dim` observations and the action box `[low, high]`, buffers for epochs of
-    /// up to `max_rows` transitions, products on `threads` threads.
-    pub fn new(
-        cfg: PpoConfig,
-        obs_dim: usize,
-        low: &[f64],
-        high: &[f64],
-        max_rows: usize,
-        threads: usize,
-        rng: &mut impl Rng,
-    ) -> Self {
+    /// Networks for `spec`'s observations and action box, buffers for epochs of up to
+    /// `spec.rows` transitions, products on `spec.threads` threads.
+    pub fn new(cfg: PpoConfig, spec: &super::LearnerSpec, rng: &mut impl Rng) -> anyhow::Result<Self> {
+        let (obs_dim, low, high, max_rows, threads) = (spec.obs_dim, spec.low, spec.high, spec.rows, spec.threads);
         let policy = DiagGaussian::new(obs_dim, &cfg.hidden, low, high, cfg.log_std_init, rng);
         let vf = ValueFunction::new(obs_dim, &cfg.hidden, cfg.vf_lr, max_rows, threads, rng);
         let a = policy.act_dim;
-        Ppo {
+        Ok(Ppo {
             pi_opt: Adam::new(policy.net.n_params(), AdamConfig::with_lr(cfg.pi_lr)),
             log_std_opt: Adam::new(a, AdamConfig::with_lr(cfg.pi_lr)),
             gw: policy.workspace(max_rows, threads),
@@ -90,7 +83,7 @@ impl Ppo {
             policy,
             vf,
             cfg,
-        }
+        })
     }
 
     /// One epoch's update (Spinning Up's `ppo.update`): up to `train_pi_iters` full-batch Adam

@@ -1,28 +1,34 @@
-//! The algorithms `--algo` takes: one [`Algo`] variant per algorithm with its name, family and
-//! constructor. Adding an algorithm is its file in `algo/`, its entry here and its `[section]` in
-//! the configuration.
+//! The algorithms `--algo` takes, as one table ([`algorithms!`]): per algorithm its name, its
+//! family, its learner (whose `new(config, &LearnerSpec, rng)` is the constructor of every
+//! algorithm) and its configuration section (field and type). The table makes [`Algo`], its
+//! [`Learner`] and `TrainConfig`'s sections; adding an algorithm is its file in `algo/` and its
+//! row here.
 
-use super::{ddpg::Ddpg, otr::Otr, ppo::Ppo, sac::Sac, td3::Td3, trpo::Trpo, trust_pcl::TrustPcl};
+use super::{AlgoConfig, LearnerSpec};
 use super::{OffPolicy, OnPolicy, PathConsistency};
 use crate::config::TrainConfig;
 use anyhow::Result;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-/// An algorithm of `rl train --algo` (its name in config.toml and metrics).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Algo {
-    Otr,
-    Sac,
-    Td3,
-    Ddpg,
-    Ppo,
-    Trpo,
-    #[value(name = "trust-pcl")]
-    #[serde(rename = "trust-pcl")]
-    TrustPcl,
+/// The algorithm table, handed to the macro `$then` (which makes a part of the crate from it):
+/// `Variant "name" Family Learner, section: ConfigType;`. `name` is the algorithm's one name
+/// (`--algo`, config.toml's `algo` and its `[name]` section, metrics, labels); `section` is its
+/// field of `TrainConfig`.
+macro_rules! algorithms {
+    ($then:ident) => {
+        $then! {
+            Otr "otr" OffPolicy crate::algo::otr::Otr, otr: crate::algo::otr::OtrConfig;
+            Sac "sac" OffPolicy crate::algo::sac::Sac, sac: crate::algo::sac::SacConfig;
+            Td3 "td3" OffPolicy crate::algo::td3::Td3, td3: crate::algo::td3::Td3Config;
+            Ddpg "ddpg" OffPolicy crate::algo::ddpg::Ddpg, ddpg: crate::algo::ddpg::DdpgConfig;
+            Ppo "ppo" OnPolicy crate::algo::ppo::Ppo, ppo: crate::algo::ppo::PpoConfig;
+            Trpo "trpo" OnPolicy crate::algo::trpo::Trpo, trpo: crate::algo::trpo::TrpoConfig;
+            TrustPcl "trust-pcl" PathConsistency crate::algo::trust_pcl::TrustPcl, trust_pcl: crate::algo::trust_pcl::TrustPclConfig;
+        }
+    };
 }
+pub(crate) use algorithms;
 
 /// How an algorithm gathers its experience.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -36,60 +42,77 @@ pub enum Family {
     PathConsistency,
 }
 
+/// The learner of a run: an algorithm of its family's trait.
+pub enum Learner {
+    OffPolicy(Box<dyn OffPolicy>),
+    OnPolicy(Box<dyn OnPolicy>),
+    PathConsistency(Box<dyn PathConsistency>),
+}
+
+/// [`Algo`] and what depends on the algorithm alone, from the table.
+macro_rules! algo_from_table {
+    ($($variant:ident $name:literal $family:ident $learner:ty, $field:ident: $config:ty;)*) => {
+        /// An algorithm of `rl train --algo` (its name in config.toml and metrics).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, clap::ValueEnum)]
+        pub enum Algo {
+            $(#[value(name = $name)] #[serde(rename = $name)] $variant,)*
+        }
+
+        impl Algo {
+            pub const ALL: [Algo; [$($name),*].len()] = [$(Algo::$variant),*];
+
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(Algo::$variant => $name,)*
+                }
+            }
+
+            pub fn family(self) -> Family {
+                match self {
+                    $(Algo::$variant => Family::$family,)*
+                }
+            }
+
+            /// Its section of the configuration.
+            pub fn section(self, cfg: &TrainConfig) -> &dyn AlgoConfig {
+                match self {
+                    $(Algo::$variant => &cfg.$field,)*
+                }
+            }
+
+            /// The `[SECTION]` keys of the preset `name` its `variant` key names: None for an
+            /// algorithm without presets (where `variant` is an unknown key).
+            pub fn preset(self, name: &str) -> Option<Result<toml::Value>> {
+                match self {
+                    $(Algo::$variant => <$config as AlgoConfig>::preset(name),)*
+                }
+            }
+
+            /// A run's curve label (`rl plot`, `rl report`) from its config.toml's `[SECTION]`
+            /// table (None where it has none): the name, or with the preset and what departs
+            /// from it.
+            pub fn label(self, section: Option<&toml::Value>) -> String {
+                match (self, section) {
+                    $((Algo::$variant, Some(t)) => <$config as AlgoConfig>::label(t).unwrap_or_else(|| $name.to_string()),)*
+                    _ => self.name().to_string(),
+                }
+            }
+        }
+
+        impl Learner {
+            /// `cfg.algo` with its section's hyperparameters, for `spec`'s env and resources,
+            /// networks initialised from `rng`.
+            pub fn new(cfg: &TrainConfig, spec: &LearnerSpec, rng: &mut ChaCha8Rng) -> Result<Learner> {
+                Ok(match cfg.algo {
+                    $(Algo::$variant => Learner::$family(Box::new(<$learner>::new(cfg.$field.clone(), spec, rng)?)),)*
+                })
+            }
+        }
+    };
+}
+algorithms!(algo_from_table);
+
 impl Algo {
-    pub const ALL: [Algo; 7] = [Algo::Otr, Algo::Sac, Algo::Td3, Algo::Ddpg, Algo::Ppo, Algo::Trpo, Algo::TrustPcl];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Algo::Otr => "otr",
-            Algo::Sac => "sac",
-            Algo::Td3 => "td3",
-            Algo::Ddpg => "ddpg",
-            Algo::Ppo => "ppo",
-            Algo::Trpo => "trpo",
-            Algo::TrustPcl => "trust-pcl",
-        }
-    }
-
-    pub fn family(self) -> Family {
-        match self {
-            Algo::Otr | Algo::Sac | Algo::Td3 | Algo::Ddpg => Family::OffPolicy,
-            Algo::Ppo | Algo::Trpo => Family::OnPolicy,
-            Algo::TrustPcl => Family::PathConsistency,
-        }
-    }
-
-    /// Its section of the configuration.
-    pub fn section(self, cfg: &TrainConfig) -> &dyn super::AlgoConfig {
-        match self {
-            Algo::Otr => &cfg.otr,
-            Algo::Sac => &cfg.sac,
-            Algo::Td3 => &cfg.td3,
-            Algo::Ddpg => &cfg.ddpg,
-            Algo::Ppo => &cfg.ppo,
-            Algo::Trpo => &cfg.trpo,
-            Algo::TrustPcl => &cfg.trust_pcl,
-        }
-    }
-
-    /// The `[SECTION]` keys of the preset `name` its `variant` key names: None for an algorithm
-    /// without presets (where `variant` is an unknown key).
-    pub fn preset(self, name: &str) -> Option<Result<toml::Value>> {
-        match self {
-            Algo::Otr => Some(super::otr::variant(name)),
-            _ => None,
-        }
-    }
-
-    /// A run's curve label (`rl plot`, `rl report`) from its config.toml's `[SECTION]` table
-    /// (None where it has none): the name, or with the preset and what departs from it.
-    pub fn label(self, section: Option<&toml::Value>) -> String {
-        match (self, section) {
-            (Algo::Otr, Some(t)) => super::otr::label(t),
-            _ => self.name().to_string(),
-        }
-    }
-
     pub fn is_on_policy(self) -> bool {
         self.family() == Family::OnPolicy
     }
@@ -117,52 +140,11 @@ impl std::fmt::Display for Algo {
     }
 }
 
-/// The learner of a run: an algorithm of either family.
-pub enum Learner {
-    Off(Box<dyn OffPolicy>),
-    On(Box<dyn OnPolicy>),
-    Pcl(Box<dyn PathConsistency>),
-}
-
 impl Learner {
-    /// `cfg.algo` with its section's hyperparameters for an env of `obs_dim` observations and
-    /// actions in [low, high], networks initialised from `rng`. `rows` is the most rows an
-    /// on-policy update takes (the epoch's transitions).
-    pub fn new(
-        cfg: &TrainConfig,
-        obs_dim: usize,
-        low: &[f64],
-        high: &[f64],
-        rows: usize,
-        rng: &mut ChaCha8Rng,
-    ) -> Result<Learner> {
-        let threads = cfg.learner_threads();
-        let (od, lo, hi) = (obs_dim, low, high);
-        Ok(match cfg.algo {
-            Algo::Otr => {
-                let mut o = Otr::new(cfg.otr.clone(), od, lo, hi, rng).map_err(anyhow::Error::msg)?;
-                o.set_threads(threads);
-                Learner::Off(Box::new(o))
-            }
-            Algo::Sac => Learner::Off(Box::new(Sac::new(cfg.sac.clone(), od, lo, hi, rng))),
-            Algo::Td3 => Learner::Off(Box::new(Td3::new(cfg.td3.clone(), od, lo, hi, rng))),
-            Algo::Ddpg => Learner::Off(Box::new(Ddpg::new(cfg.ddpg.clone(), od, lo, hi, rng))),
-            Algo::Ppo => Learner::On(Box::new(Ppo::new(cfg.ppo.clone(), od, lo, hi, rows, threads, rng))),
-            Algo::Trpo => Learner::On(Box::new(Trpo::new(cfg.trpo.clone(), od, lo, hi, rows, threads, rng))),
-            Algo::TrustPcl => Learner::Pcl(Box::new(TrustPcl::new(cfg.trust_pcl.clone(), od, lo, hi, threads, rng))),
-        })
-    }
-
     /// The off-policy learner of `cfg` (an error for the other families).
-    pub fn off_policy(
-        cfg: &TrainConfig,
-        obs_dim: usize,
-        low: &[f64],
-        high: &[f64],
-        rng: &mut ChaCha8Rng,
-    ) -> Result<Box<dyn OffPolicy>> {
-        match Learner::new(cfg, obs_dim, low, high, 0, rng)? {
-            Learner::Off(l) => Ok(l),
+    pub fn off_policy(cfg: &TrainConfig, spec: &LearnerSpec, rng: &mut ChaCha8Rng) -> Result<Box<dyn OffPolicy>> {
+        match Learner::new(cfg, spec, rng)? {
+            Learner::OffPolicy(l) => Ok(l),
             _ => anyhow::bail!("{} is not an off-policy algorithm", cfg.algo),
         }
     }
@@ -181,6 +163,30 @@ mod tests {
             assert_eq!(toml.trim(), format!("algo = \"{}\"", a.name()));
             assert_eq!(a.to_possible_value().unwrap().get_name(), a.name());
             assert_eq!(Algo::from_name(a.name()).unwrap(), a);
+        }
+    }
+
+    /// Every row of the table gives a section config.toml writes under the algorithm's name and
+    /// reads back, and a learner of the row's family built from the default configuration.
+    #[test]
+    fn every_row_builds_its_learner_and_section() {
+        use rand::SeedableRng;
+        let (low, high) = ([-1.0; 2], [1.0; 2]);
+        for a in Algo::ALL {
+            let mut cfg = TrainConfig::default_config();
+            cfg.algo = a;
+            let text = cfg.to_toml();
+            assert!(text.contains(&format!("\n[{}]\n", a.name())), "{a}: no [{}] in {text}", a.name());
+            let back = TrainConfig::from_toml_over_default(&text).unwrap();
+            assert_eq!(back.to_toml(), text, "{a}: the section reads back");
+            let spec = LearnerSpec { obs_dim: 3, low: &low, high: &high, rows: 8, threads: 1 };
+            let learner = Learner::new(&cfg, &spec, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
+            let family = match learner {
+                Learner::OffPolicy(_) => Family::OffPolicy,
+                Learner::OnPolicy(_) => Family::OnPolicy,
+                Learner::PathConsistency(_) => Family::PathConsistency,
+            };
+            assert_eq!(family, a.family(), "{a}");
         }
     }
 }

@@ -69,12 +69,13 @@ pub struct Sac {
 }
 
 impl Sac {
-    pub fn new(cfg: SacConfig, obs_dim: usize, low: &[f64], high: &[f64], rng: &mut impl Rng) -> Self {
+    pub fn new(cfg: SacConfig, spec: &super::LearnerSpec, rng: &mut impl Rng) -> anyhow::Result<Self> {
+        let (obs_dim, low, high) = (spec.obs_dim, spec.low, spec.high);
         let act_dim = low.len();
         let policy = SquashedGaussian::new(obs_dim, &cfg.hidden, low, high, LogStd::StateDependent, cfg.lr, rng);
         let critics = TwinQ::new(obs_dim, act_dim, &cfg.hidden, cfg.lr, rng);
         let b = cfg.batch_size;
-        Sac {
+        Ok(Sac {
             log_alpha: cfg.alpha_init.ln(),
             alpha_opt: Adam::new(1, AdamConfig::with_lr(cfg.lr)),
             target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f32)),
@@ -93,7 +94,7 @@ impl Sac {
             cfg,
             policy,
             critics,
-        }
+        })
     }
 
     /// One gradient step on `batch`. Threads: the twin critics' passes run side by side on the
@@ -230,7 +231,7 @@ impl super::AlgoConfig for SacConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::algo::testutil::check_policy_gradient;
+    use crate::algo::testutil::{check_policy_gradient, spec};
     use crate::nn::{Mlp, MlpWorkspace};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
@@ -257,7 +258,7 @@ mod tests {
     fn actor_gradient_matches_finite_differences() {
         let cfg = SacConfig { batch_size: 5, hidden: vec![8], ..SacConfig::default() };
         let (b, od, a) = (5, 3, 2);
-        let mut sac = Sac::new(cfg, od, &[-1.0, -2.0], &[1.0, 0.5], &mut ChaCha8Rng::seed_from_u64(1));
+        let mut sac = Sac::new(cfg, &spec(od, &[-1.0, -2.0], &[1.0, 0.5]), &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let obs: Vec<f32> = (0..b * od).map(|_| rng.random_range(-1.0..1.0)).collect();
         let alpha = 0.3;

@@ -66,12 +66,13 @@ pub struct Td3 {
 }
 
 impl Td3 {
-    pub fn new(cfg: Td3Config, obs_dim: usize, low: &[f64], high: &[f64], rng: &mut impl Rng) -> Self {
+    pub fn new(cfg: Td3Config, spec: &super::LearnerSpec, rng: &mut impl Rng) -> anyhow::Result<Self> {
+        let (obs_dim, low, high) = (spec.obs_dim, spec.low, spec.high);
         let act_dim = low.len();
         let actor = SquashedGaussian::new(obs_dim, &cfg.hidden, low, high, LogStd::Deterministic, cfg.pi_lr, rng);
         let critics = TwinQ::new(obs_dim, act_dim, &cfg.hidden, cfg.q_lr, rng);
         let b = cfg.batch_size;
-        Td3 {
+        Ok(Td3 {
             actor_target: actor.net.clone(),
             pw: actor.workspace(b),
             tws: MlpWorkspace::new(&actor.net, b),
@@ -85,7 +86,7 @@ impl Td3 {
             cfg,
             actor,
             critics,
-        }
+        })
     }
 
     /// Exploration: mu(s) + N(0, act_noise^2) per coordinate, clipped to the bounds.
@@ -230,6 +231,13 @@ impl super::OffPolicy for Td3 {
 impl super::AlgoConfig for Td3Config {
     fn batch_size(&self) -> usize {
         self.batch_size
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if self.policy_delay == 0 {
+            return Err("td3.policy_delay must be positive".into());
+        }
+        Ok(())
     }
 }
 

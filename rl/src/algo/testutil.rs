@@ -1,6 +1,7 @@
 //! Helpers of the algorithms' unit tests: a finite-difference check of a policy gradient and
 //! random minibatches.
 
+use crate::algo::LearnerSpec;
 use crate::data::Batch;
 use crate::policy::{LogStd, SquashedGaussian};
 use rand::Rng;
@@ -63,4 +64,10 @@ pub fn random_batch(rng: &mut impl Rng, b: usize, obs_dim: usize, act_dim: usize
     batch.act.iter_mut().for_each(|x| *x = rng.random_range(-1.0..0.5));
     batch.done[0] = 1.0;
     batch
+}
+
+/// The spec of a unit test's learner: `obs_dim` observations, the action box [`low`, `high`],
+/// one thread, no on-policy rows.
+pub fn spec<'a>(obs_dim: usize, low: &'a [f64], high: &'a [f64]) -> LearnerSpec<'a> {
+    LearnerSpec { obs_dim, low, high, rows: 0, threads: 1 }
 }

@@ -75,21 +75,14 @@ pub struct Trpo {
 }
 
 impl Trpo {
-    /// Networks for `obs_dim` observations and the action box `[low, high]`, buffers for epochs of
-    /// up to `max_rows` transitions, products on `threads` threads.
-    pub fn new(
-        cfg: TrpoConfig,
-        obs_dim: usize,
-        low: &[f64],
-        high: &[f64],
-        max_rows: usize,
-        threads: usize,
-        rng: &mut impl Rng,
-    ) -> Self {
+    /// Networks for `spec`'s observations and action box, buffers for epochs of up to
+    /// `spec.rows` transitions, products on `spec.threads` threads.
+    pub fn new(cfg: TrpoConfig, spec: &super::LearnerSpec, rng: &mut impl Rng) -> anyhow::Result<Self> {
+        let (obs_dim, low, high, max_rows, threads) = (spec.obs_dim, spec.low, spec.high, spec.rows, spec.threads);
         let policy = DiagGaussian::new(obs_dim, &cfg.hidden, low, high, cfg.log_std_init, rng);
         let vf = ValueFunction::new(obs_dim, &cfg.hidden, cfg.vf_lr, max_rows, threads, rng);
         let (a, np) = (policy.act_dim, policy.n_params());
-        Trpo {
+        Ok(Trpo {
             gw: policy.workspace(max_rows, threads),
             mu_old: vec![0.0; max_rows * a],
             log_std_old: vec![0.0; a],
@@ -105,7 +98,7 @@ impl Trpo {
             policy,
             vf,
             cfg,
-        }
+        })
     }
 
     /// H v = (F + damping I) v on the states of the last forward pass at theta_old.

@@ -267,17 +267,11 @@ pub struct TrustPcl {
 }
 
 impl TrustPcl {
-    /// Networks for `obs_dim` observations and actions in [low, high] from `rng`, buffers for
-    /// `cfg.batch_size` windows of `cfg.rollout` steps, products on `threads` threads. The prior
-    /// and lagged value start equal to the online networks.
-    pub fn new(
-        cfg: TrustPclConfig,
-        obs_dim: usize,
-        low: &[f64],
-        high: &[f64],
-        threads: usize,
-        rng: &mut impl Rng,
-    ) -> Self {
+    /// Networks for `spec`'s observations and action box from `rng`, buffers for
+    /// `cfg.batch_size` windows of `cfg.rollout` steps, products on `spec.threads` threads. The
+    /// prior and lagged value start equal to the online networks.
+    pub fn new(cfg: TrustPclConfig, spec: &super::LearnerSpec, rng: &mut impl Rng) -> anyhow::Result<Self> {
+        let (obs_dim, low, high, threads) = (spec.obs_dim, spec.low, spec.high, spec.threads);
         let policy = DiagGaussian::new(obs_dim, &cfg.hidden, low, high, cfg.log_std_init, rng);
         let in_v = if cfg.value_squared_obs { 2 * obs_dim } else { obs_dim };
         let mut sizes = vec![in_v];
@@ -288,7 +282,7 @@ impl TrustPcl {
         let rows = n * cfg.rollout;
         let adam = AdamConfig { eps: cfg.adam_eps, ..AdamConfig::with_lr(cfg.lr) };
         let gemm = GemmConfig::with_threads(threads.max(1));
-        TrustPcl {
+        Ok(TrustPcl {
             pi_opt: Adam::new(policy.net.n_params(), adam),
             log_std_opt: Adam::new(a, adam),
             v_opt: Adam::new(value.n_params(), adam),
@@ -313,7 +307,7 @@ impl TrustPcl {
             policy,
             value,
             cfg,
-        }
+        })
     }
 
     /// An episode of the behaviour policy ended after `len` steps with return `ret`.
@@ -530,6 +524,7 @@ impl super::AlgoConfig for TrustPclConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::algo::testutil::spec;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
@@ -581,7 +576,7 @@ mod tests {
             ..TrustPclConfig::default()
         };
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let mut l = TrustPcl::new(cfg, 2, &[-1.0], &[1.0], 1, &mut rng);
+        let mut l = TrustPcl::new(cfg, &spec(2, &[-1.0], &[1.0]), &mut rng).unwrap();
         l.lambda = lambda;
         // tanh hidden layers: smooth, so central differences are not spoilt by ReLU's kinks.
         l.policy.net = Mlp::new(&[2, 8, 8, 1], Activation::Tanh, Activation::Identity, &mut rng);

@@ -95,9 +95,10 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
             Ok(())
         }
         BenchCmd::Update { run: Some(run), updates, threads, json, .. }
-            if rl::run::dir::load_config(std::path::Path::new(&run))?.family() == rl::algo::Family::PathConsistency =>
+            if rl::run::checkpoint::load_config(std::path::Path::new(&run))?.family()
+                == rl::algo::Family::PathConsistency =>
         {
-            let (_, core) = rl::run::Trainer::checkpointed_consistency(std::path::Path::new(&run), threads)?;
+            let (_, core) = rl::run::Trainer::checkpointed_path_consistency(std::path::Path::new(&run), threads)?;
             time_path_consistency(core, updates, json)
         }
         BenchCmd::Update { run: Some(run), updates, threads, json, .. } => {
@@ -154,7 +155,7 @@ fn fresh_learner(
     let space = env.action_space();
     let (od, ad) = (env.obs_dim(), env.action_dim());
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let learner = rl::algo::Learner::off_policy(&cfg, od, &space.low, &space.high, &mut rng)?;
+    let learner = rl::algo::Learner::off_policy(&cfg, &cfg.learner_spec(od, &space.low, &space.high, 0), &mut rng)?;
     let mut buf = rl::data::ReplayBuffer::new(100_000, 1, od, ad);
     let (mut obs, _) = env.reset(Some(0));
     for _ in 0..5000 {
@@ -250,12 +251,12 @@ fn update_path_consistency(
     as_json: bool,
 ) -> Result<()> {
     let cfg = bench_config(algo, env_id, config, threads, settings)?;
-    time_path_consistency(rl::run::ConsistencyCollector::new(&cfg)?, updates, as_json)
+    time_path_consistency(rl::run::PathConsistencyCollector::new(&cfg)?, updates, as_json)
 }
 
 /// Time `updates` updates of `core` (each with its env steps) after filling its buffer to
 /// `learning_starts` and 10 warm-up updates.
-fn time_path_consistency(mut core: rl::run::ConsistencyCollector, updates: usize, as_json: bool) -> Result<()> {
+fn time_path_consistency(mut core: rl::run::PathConsistencyCollector, updates: usize, as_json: bool) -> Result<()> {
     use rl::run::Collect;
     if updates == 0 {
         bail!("--updates must be positive");
@@ -265,7 +266,7 @@ fn time_path_consistency(mut core: rl::run::ConsistencyCollector, updates: usize
     let stop = std::sync::atomic::AtomicBool::new(false);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(cfg.learner_threads()).build()?;
     let secs = pool.install(|| -> Result<f64> {
-        let run_to = |core: &mut rl::run::ConsistencyCollector, step: usize| -> Result<()> {
+        let run_to = |core: &mut rl::run::PathConsistencyCollector, step: usize| -> Result<()> {
             while core.tally().step < step {
                 core.advance(&stop, &mut |_| {})?;
             }

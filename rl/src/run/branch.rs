@@ -3,7 +3,7 @@
 //! first half instead of each repeating it. With nothing changed a branch takes the very steps the
 //! source run took after its checkpoint, as `--resume` does.
 
-use super::dir;
+use super::checkpoint;
 use super::state::RunState;
 use super::Trainer;
 use crate::config::TrainConfig;
@@ -24,7 +24,7 @@ impl BranchPoint {
     /// `from` is a run directory (its latest checkpoint) or a checkpoint directory in one.
     pub fn locate(from: &Path) -> Result<BranchPoint> {
         if !from.join("state.json").is_file() {
-            let checkpoint = dir::find_checkpoint(from)?;
+            let checkpoint = checkpoint::find_checkpoint(from)?;
             return Ok(BranchPoint { run: from.to_path_buf(), checkpoint });
         }
         let parent = from.parent().unwrap_or(Path::new("."));
@@ -50,7 +50,7 @@ const FIXED: [&str; 5] = ["env", "env_kwargs", "algo", "seed", "envs"];
 /// the branch came from and what it changed.
 pub fn branch(from: &Path, out: &Path, settings: &[String], steps: Option<usize>) -> Result<(Trainer, usize)> {
     let point = BranchPoint::locate(from)?;
-    let source = dir::load_config(&point.run)?;
+    let source = checkpoint::load_config(&point.run)?;
     let mut cfg = source.with_settings(settings)?;
     if let Some(s) = steps {
         cfg.steps = s;
@@ -93,7 +93,7 @@ fn start(
     // after the copy says every file came from one checkpoint.
     let state = |dir: &Path| std::fs::read(dir.join("state.json")).context("state.json");
     let before = state(&point.checkpoint)?;
-    dir::copy_files(&point.checkpoint, &ckpt)?;
+    checkpoint::copy_files(&point.checkpoint, &ckpt)?;
     if state(&point.checkpoint).ok().as_ref() != Some(&before) || state(&ckpt)? != before {
         bail!(
             "{}: the source wrote a new checkpoint while it was copied; branch again, or from a kept one (checkpoints/STEP)",

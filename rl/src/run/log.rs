@@ -125,7 +125,7 @@ pub struct RunLog {
 }
 
 impl RunLog {
-    /// Append to `out/metrics.csv` (made by [`super::dir::create`]) from `step`, after `wall_before` seconds
+    /// Append to `out/metrics.csv` (made by [`super::checkpoint::create`]) from `step`, after `wall_before` seconds
     /// of earlier sessions; with a progress bar to `total_steps` if `progress`.
     pub fn open(out: &Path, total_steps: usize, step: usize, wall_before: f64, progress: bool) -> Result<Self> {
         let csv_path = out.join("metrics.csv");

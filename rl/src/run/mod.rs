@@ -1,28 +1,26 @@
 //! The training run of `rl train`, one loop for every algorithm: collect experience and learn
-//! (the family's [`Collect`] strategy: [`offpolicy`], [`onpolicy`] or [`consistency`]), evaluate
+//! (the family's [`Collect`] strategy: [`collect`]: off-policy, on-policy or path-consistency), evaluate
 //! deterministically on separate envs, append to `metrics.csv` ([`log`]), export the policy
-//! (`policy.safetensors`, `best.safetensors`), checkpoint ([`state`], [`dir`]) and stop cleanly
+//! (`policy.safetensors`, `best.safetensors`), checkpoint ([`state`], [`checkpoint`]) and stop cleanly
 //! on Ctrl-C.
 
 pub mod branch;
-pub mod consistency;
-pub mod dir;
+pub mod checkpoint;
+pub mod collect;
+pub mod evaluate;
 pub mod log;
-pub mod offpolicy;
-pub mod onpolicy;
 pub mod state;
 
-pub use consistency::ConsistencyCollector;
+pub use collect::{Advance, Collect, CollectorState};
+pub use collect::{OffPolicyCollector, OnPolicyCollector, PathConsistencyCollector};
+pub use evaluate::Evaluation;
 pub use log::{RunLog, CSV_HEADER, ON_POLICY_CSV_HEADER, PATH_CONSISTENCY_CSV_HEADER};
-pub use offpolicy::OffPolicyCollector;
-pub use onpolicy::OnPolicyCollector;
 pub use state::RunState;
 
 use crate::algo::{Family, OffPolicy, UpdateStats};
 use crate::config::TrainConfig;
 use crate::data::ReplayBuffer;
 use crate::format::ExportedPolicy;
-use crate::policy::SquashedGaussian;
 use anyhow::{Context, Result};
 use robots::VecEnv;
 use std::collections::VecDeque;
@@ -74,150 +72,12 @@ impl Tally {
     }
 }
 
-/// What one [`Collect::advance`] did.
-pub enum Advance {
-    /// The steps were taken; with the statistics of the last update if one was made.
-    Stepped(Option<UpdateStats>),
-    /// `stop` came mid-way and everything was put back as it was before (an on-policy epoch).
-    Abandoned,
-}
-
-/// The part of a checkpoint's state.json a collector owns: its generators, normaliser and envs.
-pub struct CollectorState {
-    pub act_rng: robots::RngState,
-    pub upd_rng: Option<robots::RngState>,
-    pub normalizer: Option<crate::data::ObsNormalizer>,
-    pub venv: robots::VecEnvState,
-}
-
-impl CollectorState {
-    /// The action and update generators of a replay run (off-policy, path-consistency).
-    pub fn replay_rngs(&self, state_path: &Path) -> Result<(rand_chacha::ChaCha8Rng, rand_chacha::ChaCha8Rng)> {
-        let rng = |r: &robots::RngState| r.to_rng().map_err(|e| anyhow::anyhow!("{}: {e}", state_path.display()));
-        let upd = self.upd_rng.as_ref().ok_or_else(|| anyhow::anyhow!("{}: no upd_rng", state_path.display()))?;
-        Ok((rng(&self.act_rng)?, rng(upd)?))
-    }
-}
-
-/// How a family gathers experience and learns from it; the run loop around it is the same.
-pub trait Collect: Send {
-    fn tally(&self) -> &Tally;
-    fn tally_mut(&mut self) -> &mut Tally;
-    /// Advance the run: one vectorised env step and the gradient steps due (off-policy), or one
-    /// epoch and its update (on-policy). `on_step` gets the step count after each env step.
-    fn advance(&mut self, stop: &AtomicBool, on_step: &mut dyn FnMut(usize)) -> Result<Advance>;
-    /// Mean and standard deviation of the return of `eval_episodes` deterministic episodes,
-    /// instance i seeded `seed + i`.
-    fn evaluate(&mut self, seed: u64) -> Result<(f64, f64)>;
-    /// The same evaluation of the running average of the policy (`policy_average`), for a family
-    /// whose metrics.csv has its columns (off-policy): NaN there when the run keeps no average.
-    /// None for the others.
-    fn evaluate_average(&mut self, _seed: u64) -> Result<Option<(f64, f64)>> {
-        Ok(None)
-    }
-    /// The current policy in the export format.
-    fn export(&self) -> ExportedPolicy;
-    /// The running average of the policy in the export format, where the run keeps one.
-    fn export_average(&self) -> Option<ExportedPolicy> {
-        None
-    }
-    /// Memory of the replay buffer per stored transition (0 without one).
-    fn bytes_per_transition(&self) -> f64;
-    /// Write the learner (and buffer) into checkpoint directory `dir`; the rest of its state.
-    fn save(&self, dir: &Path) -> Result<CollectorState>;
-    /// The inverse of [`Collect::save`], from `dir` and its `state_path`.
-    fn restore(&mut self, dir: &Path, st: &CollectorState, state_path: &Path) -> Result<()>;
-}
-
 /// Mean and standard deviation of the returns.
 pub(crate) fn mean_std(ret: &[f64]) -> (f64, f64) {
     let n = ret.len() as f64;
     let mean = ret.iter().sum::<f64>() / n;
     let var = ret.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n;
     (mean, var.sqrt())
-}
-
-/// Mean and standard deviation of `episodes` deterministic episodes of a squashed policy, run in
-/// parallel on their own envs (instance i seeded `seed + i`), observations through the frozen
-/// normaliser `norm` if any.
-pub fn evaluate(
-    policy: &SquashedGaussian,
-    norm: Option<&crate::data::ObsNormalizer>,
-    env: &str,
-    kwargs: &serde_json::Map<String, serde_json::Value>,
-    episodes: usize,
-    seed: u64,
-) -> Result<(f64, f64)> {
-    let mut venv = VecEnv::new(env, kwargs, episodes)?;
-    venv.reset(Some(seed));
-    let (od, ad) = (venv.obs_dim(), venv.action_dim());
-    let mut pw = policy.workspace(episodes);
-    let mut obs = vec![0.0f32; episodes * od];
-    let mut act32 = vec![0.0f32; episodes * ad];
-    let mut act = vec![0.0f64; episodes * ad];
-    let mut ret = vec![0.0f64; episodes];
-    let mut done = vec![false; episodes];
-    while done.iter().any(|d| !d) {
-        crate::data::normalize(norm, venv.obs(), &mut obs);
-        policy.act_deterministic(&mut pw, &obs, &mut act32);
-        for (a, &x) in act.iter_mut().zip(&act32) {
-            *a = x as f64;
-        }
-        venv.step(&act)?;
-        for i in 0..episodes {
-            if !done[i] {
-                ret[i] += venv.rewards()[i];
-                done[i] = venv.done(i);
-            }
-        }
-    }
-    Ok(mean_std(&ret))
-}
-
-/// The evaluation of a diagonal Gaussian policy (on-policy and path-consistency runs): its envs
-/// and buffers, made once.
-pub struct GaussianEval {
-    venv: VecEnv,
-    gw: crate::policy::GaussianWorkspace,
-    obs32: Vec<f32>,
-    act: Vec<f64>,
-}
-
-impl GaussianEval {
-    /// `cfg.eval_episodes` envs of `cfg.env` for `policy`.
-    pub fn new(cfg: &TrainConfig, policy: &crate::policy::DiagGaussian) -> Result<Self> {
-        let e = cfg.eval_episodes;
-        let venv = VecEnv::new(&cfg.env, &cfg.env_kwargs, e)?;
-        let (od, ad) = (venv.obs_dim(), venv.action_dim());
-        Ok(GaussianEval { gw: policy.workspace(e, 1), obs32: vec![0.0; e * od], act: vec![0.0; e * ad], venv })
-    }
-
-    /// Mean and standard deviation of the return of one deterministic episode per env (actions
-    /// clip(mu, low, high), observations through the frozen normaliser `norm` if any), instance
-    /// i seeded `seed + i`.
-    pub fn run(
-        &mut self,
-        policy: &crate::policy::DiagGaussian,
-        norm: Option<&crate::data::ObsNormalizer>,
-        seed: u64,
-    ) -> Result<(f64, f64)> {
-        let e = self.venv.num_envs();
-        self.venv.reset(Some(seed));
-        let mut ret = vec![0.0f64; e];
-        let mut done = vec![false; e];
-        while done.iter().any(|d| !d) {
-            crate::data::normalize(norm, self.venv.obs(), &mut self.obs32);
-            policy.act_deterministic(&mut self.gw, &self.obs32, &mut self.act);
-            self.venv.step(&self.act)?;
-            for i in 0..e {
-                if !done[i] {
-                    ret[i] += self.venv.rewards()[i];
-                    done[i] = self.venv.done(i);
-                }
-            }
-        }
-        Ok(mean_std(&ret))
-    }
 }
 
 /// Options of a run that are not part of its configuration.
@@ -257,14 +117,14 @@ impl Trainer {
     /// overwritten.
     pub fn new(cfg: &TrainConfig, out: &Path) -> Result<Trainer> {
         cfg.validate()?;
-        if out.join("metrics.csv").exists() || dir::find_checkpoint(out).is_ok() {
+        if out.join("metrics.csv").exists() || checkpoint::find_checkpoint(out).is_ok() {
             anyhow::bail!(
                 "{}: holds a run already (metrics.csv or checkpoint/); continue it with --resume {0} or choose another --out",
                 out.display()
             );
         }
         let t = Trainer::build(cfg, out)?;
-        dir::create(out, cfg)?;
+        checkpoint::create(out, cfg)?;
         Ok(t)
     }
 
@@ -273,7 +133,7 @@ impl Trainer {
         let collector: Box<dyn Collect> = match cfg.family() {
             Family::OffPolicy => Box::new(OffPolicyCollector::new(cfg)?),
             Family::OnPolicy => Box::new(OnPolicyCollector::new(cfg)?),
-            Family::PathConsistency => Box::new(ConsistencyCollector::new(cfg)?),
+            Family::PathConsistency => Box::new(PathConsistencyCollector::new(cfg)?),
         };
         Ok(Trainer {
             out: out.to_path_buf(),
@@ -293,12 +153,12 @@ impl Trainer {
     /// crash came between the two renames of a checkpoint write), with its own `config.toml`;
     /// `steps` extends (or shortens) the total. metrics.csv keeps its rows up to the checkpoint.
     pub fn resume(out: &Path, steps: Option<usize>) -> Result<Trainer> {
-        let mut cfg = dir::load_config(out)?;
+        let mut cfg = checkpoint::load_config(out)?;
         if let Some(s) = steps.filter(|&s| s != cfg.steps) {
             note_schedule_horizon(&cfg, s);
             cfg.steps = s;
         }
-        let ckpt = dir::find_checkpoint(out)?;
+        let ckpt = checkpoint::find_checkpoint(out)?;
         let state_path = ckpt.join("state.json");
         let st = RunState::read(&state_path, &mut cfg)?;
         let mut t = Trainer::build(&cfg, out)?;
@@ -308,7 +168,7 @@ impl Trainer {
         (t.last_eval, t.last_eval_step, t.best_eval) = (st.last_eval, st.last_eval_step, st.best_eval);
         (t.next_eval, t.next_ckpt, t.wall_before) = (st.next_eval, st.next_ckpt, st.wall_s);
         t.stats = state::stats_from_state(&st.stats);
-        dir::truncate_metrics(out, st.step, log::csv_header(cfg.family()))?;
+        checkpoint::truncate_metrics(out, st.step, log::csv_header(cfg.family()))?;
         Ok(t)
     }
 
@@ -332,7 +192,7 @@ impl Trainer {
         out: &Path,
         threads: Option<usize>,
     ) -> Result<(TrainConfig, Box<dyn OffPolicy>, ReplayBuffer)> {
-        let mut cfg = dir::load_config(out)?;
+        let mut cfg = checkpoint::load_config(out)?;
         cfg.threads = threads.unwrap_or(cfg.threads);
         if cfg.family() != Family::OffPolicy {
             anyhow::bail!(
@@ -341,24 +201,27 @@ impl Trainer {
                 cfg.algo
             );
         }
-        let ckpt = dir::find_checkpoint(out)?;
+        let ckpt = checkpoint::find_checkpoint(out)?;
         let venv = VecEnv::new(&cfg.env, &cfg.env_kwargs, 1)?;
-        let mut learner = offpolicy::learner_for_run(&cfg, &venv)?;
-        dir::load_learner(&ckpt, learner.as_mut())?;
-        let buffer = dir::load_buffer(&ckpt)?;
+        let mut learner = collect::off_policy::learner_for_run(&cfg, &venv)?;
+        checkpoint::load_learner(&ckpt, learner.as_mut())?;
+        let buffer = checkpoint::load_buffer(&ckpt)?;
         Ok((cfg, learner, buffer))
     }
 
     /// The collector of a path-consistency run restored from the last checkpoint in `out`, with
     /// the run's configuration, for `rl bench update --run`: reads the run and changes nothing in
     /// it. `threads` replaces the run's learner threads.
-    pub fn checkpointed_consistency(out: &Path, threads: Option<usize>) -> Result<(TrainConfig, ConsistencyCollector)> {
-        let mut cfg = dir::load_config(out)?;
+    pub fn checkpointed_path_consistency(
+        out: &Path,
+        threads: Option<usize>,
+    ) -> Result<(TrainConfig, PathConsistencyCollector)> {
+        let mut cfg = checkpoint::load_config(out)?;
         cfg.threads = threads.unwrap_or(cfg.threads);
-        let ckpt = dir::find_checkpoint(out)?;
+        let ckpt = checkpoint::find_checkpoint(out)?;
         let state_path = ckpt.join("state.json");
         let st = RunState::read(&state_path, &mut cfg)?;
-        let mut collector = ConsistencyCollector::new(&cfg)?;
+        let mut collector = PathConsistencyCollector::new(&cfg)?;
         let (tally, collected) = st.split();
         collector.restore(&ckpt, &collected, &state_path)?;
         *collector.tally_mut() = tally;
@@ -385,11 +248,11 @@ impl Trainer {
             let stop_now = interrupted || stop.load(Ordering::SeqCst);
             let step = self.step();
             if (step >= self.next_eval || step >= cfg.steps || stop_now) && self.last_eval_step != Some(step) {
-                let eval_seed = dir::eval_seed(cfg.seed, step);
+                let eval_seed = checkpoint::eval_seed(cfg.seed, step);
                 let ev = self.collector.evaluate(eval_seed)?;
                 (self.last_eval, self.last_eval_step) = (Some(ev), Some(step));
                 let ev_average = self.collector.evaluate_average(eval_seed)?;
-                dir::save_policies(&self.out, &self.collector.export(), ev.0, &mut self.best_eval)?;
+                checkpoint::save_policies(&self.out, &self.collector.export(), ev.0, &mut self.best_eval)?;
                 if let Some(avg) = self.collector.export_average() {
                     avg.save(&self.out.join("policy_avg.safetensors"))?;
                 }
@@ -411,18 +274,18 @@ impl Trainer {
                 };
                 log.write(&row, self.best_eval)?;
                 (self.collector.tally_mut().kl_max, self.collector.tally_mut().log_std_low) = (None, None);
-                dir::advance_past(&mut self.next_eval, step, cfg.eval_every);
+                checkpoint::advance_past(&mut self.next_eval, step, cfg.eval_every);
                 if cfg.stop_at_return.is_some_and(|t| ev.0 >= t) {
                     break;
                 }
             }
             if step >= self.next_ckpt {
-                dir::advance_past(&mut self.next_ckpt, step, cfg.checkpoint_every);
+                checkpoint::advance_past(&mut self.next_ckpt, step, cfg.checkpoint_every);
                 self.write_checkpoint(log.wall_s())?;
                 // The first scheduled checkpoint at or after a multiple of the keep interval (a
                 // step of `envs` env steps passes it by less than `envs`).
                 if cfg.checkpoint_keep_every > 0 && step % cfg.checkpoint_keep_every < cfg.envs {
-                    dir::keep_checkpoint(&self.out, step)?;
+                    checkpoint::keep_checkpoint(&self.out, step)?;
                 }
             }
             if stop_now {
@@ -442,11 +305,11 @@ impl Trainer {
         })
     }
 
-    /// Write `out/checkpoint/` (see [`dir::write_checkpoint`]): the exported policy, the learner
+    /// Write `out/checkpoint/` (see [`checkpoint::write_checkpoint`]): the exported policy, the learner
     /// (learner.safetensors; buffer.bin off-policy), state.json, and a copy of the best policy so
     /// far (best.safetensors, so that a branch from the checkpoint has the best of its own past).
     fn write_checkpoint(&self, wall_s: f64) -> Result<()> {
-        dir::write_checkpoint(&self.out, |ckpt| {
+        checkpoint::write_checkpoint(&self.out, |ckpt| {
             self.collector.export().save(&ckpt.join("policy.safetensors"))?;
             let best = self.out.join("best.safetensors");
             if best.is_file() {

@@ -113,7 +113,7 @@ impl RunState {
         let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
         let st: RunState =
             serde_json::from_str(&text).with_context(|| format!("{}: not a checkpoint", path.display()))?;
-        super::dir::follow_checkpoint_seed(cfg, st.seed, path);
+        super::checkpoint::follow_checkpoint_seed(cfg, st.seed, path);
         let want = format_of(cfg.family());
         if st.format != want {
             bail!("{}: format {:?}, this rl reads {want:?} for {}", path.display(), st.format, cfg.algo);

@@ -227,6 +227,14 @@ impl AlgoConfig for OtrConfig {
         Some(&self.variant)
     }
 
+    fn preset(name: &str) -> Option<anyhow::Result<toml::Value>> {
+        Some(super::variant(name))
+    }
+
+    fn label(table: &toml::Value) -> Option<String> {
+        Some(super::label(table))
+    }
+
     /// A schedule that spans the run's steps (`lr_decay_steps = 0`, as in the default `hold`)
     /// spans the new total from the resume on, so the rate moves there.
     fn resume_note(&self, old_steps: usize, new_steps: usize) -> Option<String> {

@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::algo::otr::{label, Entropy, LogStdKind, LrSchedule};
-use crate::algo::testutil::{check_policy_gradient, random_batch};
+use crate::algo::testutil::{check_policy_gradient, random_batch, spec};
 use crate::algo::Algo;
 use crate::config::TrainConfig;
 use rand::SeedableRng;
@@ -14,7 +14,7 @@ const OBS: usize = 3;
 fn tiny(extra: impl FnOnce(&mut OtrConfig)) -> Otr {
     let mut cfg = OtrConfig { batch_size: 4, n_action_samples: 5, hidden: vec![8], ..OtrConfig::default() };
     extra(&mut cfg);
-    Otr::new(cfg, OBS, &[-1.0, -2.0], &[1.0, 0.5], &mut ChaCha8Rng::seed_from_u64(7)).unwrap()
+    Otr::new(cfg, &spec(OBS, &[-1.0, -2.0], &[1.0, 0.5]), &mut ChaCha8Rng::seed_from_u64(7)).unwrap()
 }
 
 /// eq. (21) is the gradient of N times eq. (18) at theta = theta_k: the analytic gradient of

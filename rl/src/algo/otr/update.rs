@@ -2,7 +2,7 @@
 //! closed-form entropy gradient and the KL-bounded step.
 
 use super::{AdvantageQ, Entropy, EntropyEstimator, LrSchedule, OtrConfig};
-use crate::algo::{Diagnostics, OffPolicy, TwinQ, UpdateStats};
+use crate::algo::{Diagnostics, LearnerSpec, OffPolicy, TwinQ, UpdateStats};
 use crate::data::Batch;
 use crate::format::{Checkpointed, TensorStore};
 use crate::nn::{eval_split, Adam, AdamConfig, MlpWorkspace, QEvalWorkspace};
@@ -48,8 +48,13 @@ pub struct Otr {
 const BACKTRACK_STEPS: usize = 10;
 
 impl Otr {
-    pub fn new(cfg: OtrConfig, obs_dim: usize, low: &[f64], high: &[f64], rng: &mut impl Rng) -> Result<Self, String> {
-        cfg.validate()?;
+    /// Networks for `spec`'s observations and action box from `rng`, buffers for batches of
+    /// `cfg.batch_size` with `cfg.n_action_samples` actions each. The B*N-row Q evaluations run
+    /// on `spec.threads`; the B-row minibatch passes stay on one thread (at 256 rows, handing
+    /// work to a second core costs more than it saves).
+    pub fn new(cfg: OtrConfig, spec: &LearnerSpec, rng: &mut impl Rng) -> anyhow::Result<Self> {
+        cfg.validate().map_err(anyhow::Error::msg)?;
+        let (obs_dim, low, high) = (spec.obs_dim, spec.low, spec.high);
         let act_dim = low.len();
         let policy = SquashedGaussian::new(obs_dim, &cfg.hidden, low, high, cfg.log_std_mode(), cfg.lr_pi, rng)
             .with_log_std_min(cfg.log_std_min)
@@ -60,7 +65,7 @@ impl Otr {
         Ok(Otr {
             pw: policy.workspace(b),
             qws: critics.workspaces(b, b),
-            qeval: QEvalWorkspace::new(&critics.q[0], b, n, 1),
+            qeval: QEvalWorkspace::new(&critics.q[0], b, n, spec.threads.max(1)),
             q2: vec![0.0; b * n],
             next_act: vec![0.0; b * act_dim],
             y: vec![0.0; b],
@@ -83,13 +88,6 @@ impl Otr {
             policy,
             critics,
         })
-    }
-
-    /// Threads for the B*N-row Q evaluations (the B-row minibatch passes stay on one thread: at
-    /// 256 rows, handing work to a second core costs more than it saves).
-    pub fn set_threads(&mut self, threads: usize) {
-        let (b, n) = (self.cfg.batch_size, self.cfg.n_action_samples);
-        self.qeval = QEvalWorkspace::new(&self.critics.q[0], b, n, threads.max(1));
     }
 
     /// Set the policy's learning rate for env step `step` of a run of `steps`. A function of the

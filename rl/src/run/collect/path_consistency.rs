@@ -5,12 +5,13 @@
 //! windows sampled with the recency weighting. No uniform random warm-up: the authors' agent
 //! acts with its policy from the first step.
 
-use super::{Advance, Collect, CollectorState, Tally};
+use super::{Advance, Collect, CollectorState};
 use crate::algo::{Learner, PathConsistency, WindowSettings};
 use crate::config::TrainConfig;
 use crate::data::{ReplayBuffer, WindowBatch};
 use crate::format::ExportedPolicy;
 use crate::policy::GaussianWorkspace;
+use crate::run::Tally;
 use anyhow::{bail, Context, Result};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -19,7 +20,7 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
 /// The env, learner, replay buffer and generators of a path-consistency run.
-pub struct ConsistencyCollector {
+pub struct PathConsistencyCollector {
     cfg: TrainConfig,
     settings: WindowSettings,
     pub venv: VecEnv,
@@ -35,10 +36,12 @@ pub struct ConsistencyCollector {
     act32: Vec<f32>,
     act64: Vec<f64>,
     act_stored: Vec<f64>,
-    eval: super::GaussianEval,
+    eval: crate::run::Evaluation,
+    /// The evaluation's policy workspace.
+    eval_gw: GaussianWorkspace,
 }
 
-impl ConsistencyCollector {
+impl PathConsistencyCollector {
     /// The objects of a run of `cfg` at step 0 (envs reset with `cfg.seed`).
     pub fn new(cfg: &TrainConfig) -> Result<Self> {
         let Some(settings) = cfg.algo.section(cfg).windows() else {
@@ -53,11 +56,11 @@ impl ConsistencyCollector {
         let (od, ad) = (venv.obs_dim(), venv.action_dim());
         let space = venv.action_space().clone();
         let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::INIT);
-        let learner = match Learner::new(cfg, od, &space.low, &space.high, 0, &mut init_rng)? {
-            Learner::Pcl(l) => l,
+        let learner = match Learner::new(cfg, &cfg.learner_spec(od, &space.low, &space.high, 0), &mut init_rng)? {
+            Learner::PathConsistency(l) => l,
             _ => bail!("{} is not a path-consistency algorithm", cfg.algo),
         };
-        Ok(ConsistencyCollector {
+        Ok(PathConsistencyCollector {
             buffer: ReplayBuffer::new(settings.buffer_size, k, od, ad),
             batch: WindowBatch::new(settings.batch_size, settings.rollout, od, ad),
             act_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::ACT),
@@ -69,7 +72,8 @@ impl ConsistencyCollector {
             act32: vec![0.0; k * ad],
             act64: vec![0.0; k * ad],
             act_stored: vec![0.0; k * ad],
-            eval: super::GaussianEval::new(cfg, learner.policy())?,
+            eval: crate::run::Evaluation::new(cfg)?,
+            eval_gw: learner.policy().workspace(cfg.eval_episodes, 1),
             learner,
             venv,
             settings,
@@ -95,7 +99,7 @@ impl ConsistencyCollector {
     }
 }
 
-impl Collect for ConsistencyCollector {
+impl Collect for PathConsistencyCollector {
     fn tally(&self) -> &Tally {
         &self.tally
     }
@@ -117,7 +121,7 @@ impl Collect for ConsistencyCollector {
             *s = a as f64;
         }
         let learner = &mut self.learner;
-        super::offpolicy::store_step(
+        super::off_policy::store_step(
             &mut self.buffer,
             &self.venv,
             &self.prev_obs,
@@ -142,7 +146,8 @@ impl Collect for ConsistencyCollector {
     }
 
     fn evaluate(&mut self, seed: u64) -> Result<(f64, f64)> {
-        self.eval.run(self.learner.policy(), None, seed)
+        let (policy, gw) = (self.learner.policy(), &mut self.eval_gw);
+        self.eval.run(None, seed, |obs, act| policy.act_deterministic(gw, obs, act))
     }
 
     fn export(&self) -> ExportedPolicy {
@@ -154,7 +159,7 @@ impl Collect for ConsistencyCollector {
     }
 
     fn save(&self, dir: &Path) -> Result<CollectorState> {
-        super::dir::save_learner(dir, self.learner.as_ref())?;
+        crate::run::checkpoint::save_learner(dir, self.learner.as_ref())?;
         crate::util::write_atomic(&dir.join("buffer.bin"), &self.buffer.to_bytes())?;
         Ok(CollectorState {
             act_rng: robots::RngState::of(&self.act_rng),
@@ -165,8 +170,8 @@ impl Collect for ConsistencyCollector {
     }
 
     fn restore(&mut self, dir: &Path, st: &CollectorState, state_path: &Path) -> Result<()> {
-        super::dir::load_learner(dir, self.learner.as_mut())?;
-        self.buffer = super::dir::load_buffer(dir)?;
+        crate::run::checkpoint::load_learner(dir, self.learner.as_mut())?;
+        self.buffer = crate::run::checkpoint::load_buffer(dir)?;
         self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
         self.prev_obs.copy_from_slice(self.venv.obs());
         (self.act_rng, self.upd_rng) = st.replay_rngs(state_path)?;

@@ -8,13 +8,14 @@
 //! exploded simulation (`info.unstable`) is dropped and its path cut at the observation it
 //! started from (counted in `dropped_unstable`). `steps` is rounded up to whole epochs.
 
-use super::{Advance, Collect, CollectorState, Tally};
+use super::{Advance, Collect, CollectorState};
 use crate::algo::EpochSettings;
 use crate::algo::{Learner, OnPolicy, UpdateStats};
 use crate::config::TrainConfig;
 use crate::data::{normalize, EpochBatch, ObsNormalizer};
 use crate::format::ExportedPolicy;
 use crate::policy::GaussianWorkspace;
+use crate::run::Tally;
 use anyhow::{bail, Context, Result};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -39,7 +40,9 @@ pub struct OnPolicyCollector {
     next32: Vec<f32>,
     act32: Vec<f32>,
     act64: Vec<f64>,
-    eval: super::GaussianEval,
+    eval: crate::run::Evaluation,
+    /// The evaluation's policy workspace.
+    eval_gw: GaussianWorkspace,
 }
 
 impl OnPolicyCollector {
@@ -57,10 +60,11 @@ impl OnPolicyCollector {
         let (od, ad) = (venv.obs_dim(), venv.action_dim());
         let space = venv.action_space().clone();
         let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::INIT);
-        let learner = match Learner::new(cfg, od, &space.low, &space.high, k * per_env, &mut init_rng)? {
-            Learner::On(l) => l,
-            _ => bail!("{} is not an on-policy algorithm", cfg.algo),
-        };
+        let learner =
+            match Learner::new(cfg, &cfg.learner_spec(od, &space.low, &space.high, k * per_env), &mut init_rng)? {
+                Learner::OnPolicy(l) => l,
+                _ => bail!("{} is not an on-policy algorithm", cfg.algo),
+            };
         let gw = learner.policy().workspace(k, 1);
         Ok(OnPolicyCollector {
             batch: EpochBatch::new(k, per_env, od, ad),
@@ -74,7 +78,8 @@ impl OnPolicyCollector {
             next32: vec![0.0; od],
             act32: vec![0.0; k * ad],
             act64: vec![0.0; k * ad],
-            eval: super::GaussianEval::new(cfg, learner.policy())?,
+            eval: crate::run::Evaluation::new(cfg)?,
+            eval_gw: learner.policy().workspace(cfg.eval_episodes, 1),
             venv,
             learner,
             cfg: cfg.clone(),
@@ -160,7 +165,8 @@ impl Collect for OnPolicyCollector {
     /// Mean and standard deviation of `eval_episodes` deterministic episodes (actions
     /// clip(mu, low, high), the normaliser frozen) on separate envs, instance i seeded `seed + i`.
     fn evaluate(&mut self, seed: u64) -> Result<(f64, f64)> {
-        self.eval.run(self.learner.policy(), self.norm.as_ref(), seed)
+        let (policy, gw) = (self.learner.policy(), &mut self.eval_gw);
+        self.eval.run(self.norm.as_ref(), seed, |obs, act| policy.act_deterministic(gw, obs, act))
     }
 
     /// The policy file of the current policy (with the normaliser's statistics when on).
@@ -173,7 +179,7 @@ impl Collect for OnPolicyCollector {
     }
 
     fn save(&self, dir: &Path) -> Result<CollectorState> {
-        super::dir::save_learner(dir, self.learner.as_ref())?;
+        crate::run::checkpoint::save_learner(dir, self.learner.as_ref())?;
         Ok(CollectorState {
             act_rng: robots::RngState::of(&self.act_rng),
             upd_rng: None,
@@ -183,7 +189,7 @@ impl Collect for OnPolicyCollector {
     }
 
     fn restore(&mut self, dir: &Path, st: &CollectorState, state_path: &Path) -> Result<()> {
-        super::dir::load_learner(dir, self.learner.as_mut())?;
+        crate::run::checkpoint::load_learner(dir, self.learner.as_mut())?;
         self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
         self.act_rng = st.act_rng.to_rng().map_err(|e| anyhow::anyhow!("{}: {e}", state_path.display()))?;
         if self.norm.is_some() != st.normalizer.is_some() {

@@ -4,13 +4,15 @@
 //! learner the collector may keep a running average of its policy's weights (`policy_average`),
 //! evaluated and exported beside the policy and never acting.
 
-use super::{Advance, Collect, CollectorState, Tally};
+use super::{Advance, Collect, CollectorState};
 use crate::algo::{Learner, OffPolicy};
 use crate::config::TrainConfig;
 use crate::data::{normalize, Batch, ObsNormalizer, ReplayBuffer};
 use crate::format::ExportedPolicy;
 use crate::nn::polyak::polyak_update;
 use crate::policy::{PolicyWorkspace, SquashedGaussian};
+use crate::run::Evaluation;
+use crate::run::Tally;
 use anyhow::{bail, Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -21,6 +23,14 @@ use std::sync::atomic::AtomicBool;
 /// The file of a checkpoint that holds the running average of the policy, and its tensors' prefix.
 const AVERAGE_FILE: &str = "average.safetensors";
 const AVERAGE_PREFIX: &str = "average.net";
+
+/// A squashed policy's deterministic actions for `obs`, through its f32 buffer `act32`.
+fn act_squashed(policy: &SquashedGaussian, pw: &mut PolicyWorkspace, act32: &mut [f32], obs: &[f32], act: &mut [f64]) {
+    policy.act_deterministic(pw, obs, act32);
+    for (a, &x) in act.iter_mut().zip(act32.iter()) {
+        *a = x as f64;
+    }
+}
 
 /// The env, learner, replay buffer and generators of an off-policy run.
 pub struct OffPolicyCollector {
@@ -42,6 +52,10 @@ pub struct OffPolicyCollector {
     obs32: Vec<f32>,
     act32: Vec<f32>,
     act: Vec<f64>,
+    eval: Evaluation,
+    /// The evaluation's policy workspace and f32 actions.
+    eval_pw: PolicyWorkspace,
+    eval_act32: Vec<f32>,
 }
 
 impl OffPolicyCollector {
@@ -57,7 +71,11 @@ impl OffPolicyCollector {
             n.update(venv.obs());
             n
         });
+        let eval = Evaluation::new(cfg)?;
         Ok(OffPolicyCollector {
+            eval_pw: learner.policy().workspace(eval.episodes()),
+            eval_act32: vec![0.0; eval.episodes() * ad],
+            eval,
             norm,
             average: (cfg.policy_average > 0.0).then(|| learner.policy().clone()),
             buffer: ReplayBuffer::new(cfg.buffer_size, k, od, ad),
@@ -132,7 +150,7 @@ pub(crate) fn store_step(
 pub(crate) fn learner_for_run(cfg: &TrainConfig, venv: &VecEnv) -> Result<Box<dyn OffPolicy>> {
     let space = venv.action_space();
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::INIT);
-    Learner::off_policy(cfg, venv.obs_dim(), &space.low, &space.high, &mut rng)
+    Learner::off_policy(cfg, &cfg.learner_spec(venv.obs_dim(), &space.low, &space.high, 0), &mut rng)
 }
 
 impl Collect for OffPolicyCollector {
@@ -194,16 +212,14 @@ impl Collect for OffPolicyCollector {
     }
 
     fn evaluate(&mut self, seed: u64) -> Result<(f64, f64)> {
-        let cfg = &self.cfg;
-        super::evaluate(self.learner.policy(), self.norm.as_ref(), &cfg.env, &cfg.env_kwargs, cfg.eval_episodes, seed)
+        let (policy, pw, act32) = (self.learner.policy(), &mut self.eval_pw, &mut self.eval_act32);
+        self.eval.run(self.norm.as_ref(), seed, |obs, act| act_squashed(policy, pw, act32, obs, act))
     }
 
     fn evaluate_average(&mut self, seed: u64) -> Result<Option<(f64, f64)>> {
-        let cfg = &self.cfg;
-        Ok(Some(match &self.average {
-            Some(avg) => super::evaluate(avg, self.norm.as_ref(), &cfg.env, &cfg.env_kwargs, cfg.eval_episodes, seed)?,
-            None => (f64::NAN, f64::NAN),
-        }))
+        let Some(avg) = &self.average else { return Ok(Some((f64::NAN, f64::NAN))) };
+        let (pw, act32) = (&mut self.eval_pw, &mut self.eval_act32);
+        Ok(Some(self.eval.run(self.norm.as_ref(), seed, |obs, act| act_squashed(avg, pw, act32, obs, act))?))
     }
 
     fn export(&self) -> ExportedPolicy {
@@ -219,10 +235,10 @@ impl Collect for OffPolicyCollector {
     }
 
     fn save(&self, dir: &Path) -> Result<CollectorState> {
-        super::dir::save_learner(dir, self.learner.as_ref())?;
+        crate::run::checkpoint::save_learner(dir, self.learner.as_ref())?;
         crate::util::write_atomic(&dir.join("buffer.bin"), &self.buffer.to_bytes())?;
         if let Some(avg) = &self.average {
-            super::dir::save_tensors(&dir.join(AVERAGE_FILE), AVERAGE_PREFIX, &avg.net)?;
+            crate::run::checkpoint::save_tensors(&dir.join(AVERAGE_FILE), AVERAGE_PREFIX, &avg.net)?;
         }
         Ok(CollectorState {
             act_rng: robots::RngState::of(&self.act_rng),
@@ -233,13 +249,13 @@ impl Collect for OffPolicyCollector {
     }
 
     fn restore(&mut self, dir: &Path, st: &CollectorState, state_path: &Path) -> Result<()> {
-        super::dir::load_learner(dir, self.learner.as_mut())?;
+        crate::run::checkpoint::load_learner(dir, self.learner.as_mut())?;
         if let Some(avg) = &mut self.average {
             // A checkpoint written without an average (before `policy_average` existed, or with it
             // 0) starts one from the policy as it stands.
             let path = dir.join(AVERAGE_FILE);
             if path.is_file() {
-                super::dir::load_tensors(&path, AVERAGE_PREFIX, &mut avg.net)?;
+                crate::run::checkpoint::load_tensors(&path, AVERAGE_PREFIX, &mut avg.net)?;
             } else {
                 *avg = self.learner.policy().clone();
             }
@@ -248,7 +264,7 @@ impl Collect for OffPolicyCollector {
             bail!("{}: the observation normaliser does not match normalize_obs", state_path.display());
         }
         self.norm = st.normalizer.clone().map(ObsNormalizer::refreshed);
-        self.buffer = super::dir::load_buffer(dir)?;
+        self.buffer = crate::run::checkpoint::load_buffer(dir)?;
         self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
         self.prev_obs.copy_from_slice(self.venv.obs());
         (self.act_rng, self.upd_rng) = st.replay_rngs(state_path)?;
