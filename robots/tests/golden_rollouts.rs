@@ -9,7 +9,10 @@
 //! The constants in [`GOLDEN`] were produced by the code before the Task refactor (issue 46),
 //! at commit 8f40693 (`cargo test --release -p robots --test golden_rollouts -- --nocapture`
 //! prints them). A change that alters any of these numbers by one bit fails here; one that means
-//! to change behaviour regenerates them and says why in its commit.
+//! to change behaviour regenerates them and says why in its commit. The rapier cases were
+//! regenerated once since: a reset now returns the rapier world to the one built (issue 47's
+//! check_env found that an episode from a seed depended on the episodes before it, through
+//! rapier's contact warm start); their first episodes are unchanged.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -143,20 +146,20 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Ant-v5", r#"{}"#, 0x0ebd46bd8b83f789),
     ("Humanoid-v4", r#"{}"#, 0xcf5fcca1df32b4dc),
     ("Humanoid-v5", r#"{}"#, 0x8324a869392bb776),
-    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0xa05354d7f48c08de),
-    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x39f9b6c9031834d2),
-    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0xdd4cfabd3b2180ce),
-    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0x57821cab9b233e41),
-    ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0x04171a9e7b8efac7),
-    ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0x143e70e4814e65c8),
+    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0xbf52d535b41c5d29),
+    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x179387992de15c89),
+    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0xfcaaf1719cd56aa2),
+    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0x32fe3937ba7e6688),
+    ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0x46a78798305d135c),
+    ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0x11c6155a05edda63),
     ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0xe089ec02bb49ddb9),
     ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0x8c558999cea23d2f),
     ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0xd1cc618cff799190),
     ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0x2e1f66c5eb64b5ee),
     ("Ant-v4", r#"{"physics": "rapier"}"#, 0xc228920d82553bce),
     ("Ant-v5", r#"{"physics": "rapier"}"#, 0x91c1bf09daf1ecc7),
-    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x9e793bc1d6c5d879),
-    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x560d25e8d96264a5),
+    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x92670dfcf5be10fd),
+    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0xc9d276ab53f5d9a8),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0x128a3954245115e5),
     ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x8697e90bd3cadcb4),
     ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xb7fee81ca586fbde),

@@ -53,8 +53,12 @@ pub struct EngineOptions {
 #[derive(Clone)]
 pub enum Engine {
     Mujoco,
-    /// Boxed: a rapier world is large beside the unit variant.
-    Rapier(Box<RapierEngine>),
+    /// The world that steps, and the world as built (boxed: a rapier world is large beside the
+    /// unit variant).
+    Rapier {
+        world: Box<RapierEngine>,
+        initial: Box<RapierEngine>,
+    },
 }
 
 impl Engine {
@@ -64,7 +68,8 @@ impl Engine {
             Physics::Mujoco => Engine::Mujoco,
             Physics::Rapier => {
                 let n = options.rapier_substeps.unwrap_or_else(|| default_substeps(model));
-                Engine::Rapier(Box::new(RapierEngine::new(model, n)?))
+                let world = Box::new(RapierEngine::new(model, n)?);
+                Engine::Rapier { initial: world.clone(), world }
             }
         })
     }
@@ -72,17 +77,28 @@ impl Engine {
     pub fn physics(&self) -> Physics {
         match self {
             Engine::Mujoco => Physics::Mujoco,
-            Engine::Rapier(_) => Physics::Rapier,
+            Engine::Rapier { .. } => Physics::Rapier,
         }
     }
 
     /// Set the state and everything derived from it (MuJoCo's `set_state` + `mj_forward`).
     pub fn set_state(&mut self, m: &Model, d: &mut Data, qpos: &[f64], qvel: &[f64]) -> Result<(), SimError> {
         crate::mujoco::set_state(m, d, qpos, qvel)?;
-        if let Engine::Rapier(r) = self {
-            r.set_state(m, qpos, qvel);
+        if let Engine::Rapier { world, .. } = self {
+            world.set_state(m, qpos, qvel);
         }
         Ok(())
+    }
+
+    /// Forget what the engine keeps from earlier steps, as MuJoCo's `mj_resetData` does before a
+    /// reset sets the state: a rapier world returns to the one the engine was built with
+    /// (contact manifolds and their warm-start impulses, islands, solver caches), so an episode
+    /// from a seed is the same whatever episodes came before it. The MuJoCo engine keeps
+    /// nothing between steps.
+    pub fn reset(&mut self) {
+        if let Engine::Rapier { world, initial } = self {
+            world.clone_from(initial);
+        }
     }
 
     /// MuJoCo's `cfrc_ext` of the last step, with the subtree centres it is taken about (what
@@ -91,9 +107,9 @@ impl Engine {
     pub fn external_forces(&self, m: &Model, d: &Data, out: &mut Derived) {
         match self {
             Engine::Mujoco => derived::external_forces(m, d, out),
-            Engine::Rapier(r) => {
+            Engine::Rapier { world, .. } => {
                 derived::subtree_com(m, d, out);
-                r.contact_forces(m, d, out);
+                world.contact_forces(m, d, out);
             }
         }
     }
@@ -105,7 +121,7 @@ impl Engine {
     pub fn step(&mut self, m: &Model, d: &mut Data) {
         match self {
             Engine::Mujoco => crate::mujoco::step(m, d),
-            Engine::Rapier(r) => r.step_data(m, d),
+            Engine::Rapier { world, .. } => world.step_data(m, d),
         }
     }
 }

@@ -1,0 +1,31 @@
+"""Gymnasium's MuJoCo locomotion tasks on the project's pure-Rust simulator.
+
+``import locomotion_gym`` registers every id under the namespace ``locomotion``:
+``gymnasium.make("locomotion/Hopper-v4")`` (or ``"locomotion_gym:locomotion/Hopper-v4"``
+without the import). Keyword parameters are Gymnasium's for that id, plus ``physics``
+(``"mujoco"``, the default, or ``"rapier"``).
+"""
+
+from locomotion_gym._core import ENV_IDS
+from locomotion_gym.env import Env
+
+__all__ = ["Env", "ENV_IDS", "register_envs"]
+
+
+def register_envs() -> None:
+    """Register every id as ``locomotion/<id>`` with Gymnasium (1000-step episodes)."""
+    import gymnasium
+
+    for env_id in ENV_IDS:
+        name = f"locomotion/{env_id}"
+        if name in gymnasium.registry:
+            continue
+        gymnasium.register(
+            id=name,
+            entry_point="locomotion_gym.env:Env",
+            kwargs={"env_id": env_id},
+            max_episode_steps=1000,
+        )
+
+
+register_envs()

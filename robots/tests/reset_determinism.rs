@@ -1,0 +1,38 @@
+//! An episode from a seed is the same whatever came before it (Gymnasium's env_checker checks
+//! this): on every id and both engines, the first 20 steps after `reset(Some(3))` are equal bit
+//! for bit in a fresh env and in one that ran another episode first. Found by issue 47's
+//! check_env on rapier, whose contact warm start outlived the reset.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn trace(env: &mut dyn robots::Env, seed: u64) -> Vec<u64> {
+    let (obs, _) = env.reset(Some(seed));
+    let mut out: Vec<u64> = obs.iter().map(|x| x.to_bits()).collect();
+    let space = env.action_space();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for _ in 0..20 {
+        let a: Vec<f64> = space.low.iter().zip(&space.high).map(|(l, h)| rng.random_range(*l..*h)).collect();
+        let s = env.step(&a).unwrap();
+        out.extend(s.obs.iter().map(|x| x.to_bits()));
+        out.push(s.reward.to_bits());
+        if s.terminated {
+            break;
+        }
+    }
+    out
+}
+
+#[test]
+fn an_episode_from_a_seed_does_not_depend_on_the_episodes_before() {
+    for physics in ["mujoco", "rapier"] {
+        for id in robots::ENV_IDS {
+            let kwargs = serde_json::json!({ "physics": physics });
+            let kwargs = kwargs.as_object().unwrap();
+            let fresh = trace(robots::make(id, kwargs).unwrap().as_mut(), 3);
+            let mut env = robots::make(id, kwargs).unwrap();
+            trace(env.as_mut(), 8);
+            assert_eq!(trace(env.as_mut(), 3), fresh, "{id} on {physics}: the episode depends on the one before");
+        }
+    }
+}
