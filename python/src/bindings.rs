@@ -1,11 +1,11 @@
 //! `locomotion_gym._core`: one Rust env as a Python object. `locomotion_gym.Env` (Python) is the
 //! `gymnasium.Env` over it; errors of the env come up as `ValueError` naming what was wrong.
 
-use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use robots::{Env, Info};
+use robots::{Autoreset, Env, Info, VecEnv};
 use std::sync::{Mutex, MutexGuard};
 
 /// One env of an id and keyword parameters. The env sits behind a lock so that a step can run
@@ -69,10 +69,10 @@ impl RustEnv {
         py: Python<'py>,
         action: PyReadonlyArray1<'py, f64>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, bool, bool, Bound<'py, PyDict>)> {
-        let action = action.as_slice().map_err(value_error)?.to_vec();
+        let action = action.as_slice().map_err(value_error)?;
         let (out, obs) = py.detach(|| {
             let mut obs = self.obs.lock().unwrap_or_else(|p| p.into_inner());
-            let out = self.lock().step_into(&action, &mut obs);
+            let out = self.lock().step_into(action, &mut obs);
             (out, obs.clone())
         });
         let out = out.map_err(value_error)?;
@@ -167,9 +167,170 @@ impl RustEnv {
     }
 }
 
+/// The infos of a batch as Gymnasium's vector envs give them: per key, an array over the
+/// instances (0 where an instance has none) and under `_key` the mask of those that have it.
+fn batch_infos<'py>(py: Python<'py>, infos: &[Info], only: Option<&[bool]>) -> PyResult<Bound<'py, PyDict>> {
+    let k = infos.len();
+    let mut keys: Vec<&'static str> = Vec::new();
+    for (i, info) in infos.iter().enumerate() {
+        if only.is_none_or(|m| m[i]) {
+            for (key, _) in info.values.iter() {
+                if !keys.contains(&key) {
+                    keys.push(key);
+                }
+            }
+        }
+    }
+    let d = PyDict::new(py);
+    for key in keys {
+        let (mut values, mut mask) = (vec![0.0; k], vec![false; k]);
+        for (i, info) in infos.iter().enumerate() {
+            if only.is_none_or(|m| m[i]) {
+                if let Some(v) = info.values.get(key) {
+                    (values[i], mask[i]) = (v, true);
+                }
+            }
+        }
+        d.set_item(key, PyArray1::from_vec(py, values))?;
+        d.set_item(format!("_{key}"), PyArray1::from_vec(py, mask))?;
+    }
+    Ok(d)
+}
+
+/// K instances of one env stepped on Rust threads with the GIL released (robots' `VecEnv`).
+#[pyclass(name = "RustVecEnv", module = "locomotion_gym._core")]
+struct RustVecEnv {
+    venv: Mutex<VecEnv>,
+    mode: Autoreset,
+}
+
+/// A batch step's arrays: observations, rewards, terminated, truncated, infos, and in same-step
+/// mode the final observations and the mask of the instances whose episode ended.
+type BatchStep<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyDict>,
+    Option<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>)>,
+);
+
+impl RustVecEnv {
+    fn lock(&self) -> MutexGuard<'_, VecEnv> {
+        self.venv.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+fn rows<'py>(py: Python<'py>, flat: &[f64], k: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    PyArray1::from_slice(py, flat).reshape([k, flat.len() / k.max(1)])
+}
+
+#[pymethods]
+impl RustVecEnv {
+    /// `num_envs` instances of `env_id` with the keyword parameters of `kwargs_json`, stepped on
+    /// `threads` threads (None: rayon's default), autoreset "next_step" or "same_step".
+    #[new]
+    #[pyo3(signature = (env_id, kwargs_json, num_envs, threads=None, autoreset="next_step"))]
+    fn new(
+        env_id: &str,
+        kwargs_json: &str,
+        num_envs: usize,
+        threads: Option<usize>,
+        autoreset: &str,
+    ) -> PyResult<Self> {
+        let mode = match autoreset {
+            "next_step" => Autoreset::NextStep,
+            "same_step" => Autoreset::SameStep,
+            other => return Err(value_error(format!("autoreset mode {other:?}: not next_step or same_step"))),
+        };
+        if num_envs == 0 {
+            return Err(value_error("num_envs must be positive"));
+        }
+        let kwargs = match serde_json::from_str(kwargs_json) {
+            Ok(serde_json::Value::Object(m)) => m,
+            _ => return Err(value_error(format!("{env_id}: keyword parameters must be a JSON mapping"))),
+        };
+        let mut b = VecEnv::builder(env_id).kwargs(kwargs).num_envs(num_envs).autoreset(mode);
+        if let Some(t) = threads {
+            b = b.threads(t);
+        }
+        let venv = b.build().map_err(value_error)?;
+        Ok(RustVecEnv { venv: Mutex::new(venv), mode })
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.lock().num_envs()
+    }
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.lock().obs_dim()
+    }
+    #[getter]
+    fn action_low(&self) -> Vec<f64> {
+        self.lock().action_space().low.clone()
+    }
+    #[getter]
+    fn action_high(&self) -> Vec<f64> {
+        self.lock().action_space().high.clone()
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.lock().dt()
+    }
+
+    /// Reset every instance, or those `mask` selects; instance i with seed `seed + i`.
+    #[pyo3(signature = (seed=None, mask=None))]
+    fn reset<'py>(
+        &self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        mask: Option<Vec<bool>>,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+        let mut guard = self.lock();
+        let venv: &mut VecEnv = &mut guard;
+        py.detach(|| match &mask {
+            Some(m) => venv.reset_masked(seed, m).map(|_| ()),
+            None => {
+                venv.reset(seed);
+                Ok(())
+            }
+        })
+        .map_err(value_error)?;
+        let k = venv.num_envs();
+        Ok((rows(py, venv.obs(), k)?, batch_infos(py, venv.infos(), mask.as_deref())?))
+    }
+
+    /// One step of every instance (`actions`: num_envs x action_dim), the GIL released.
+    fn step<'py>(&self, py: Python<'py>, actions: PyReadonlyArray2<'py, f64>) -> PyResult<BatchStep<'py>> {
+        let mut guard = self.lock();
+        let venv: &mut VecEnv = &mut guard;
+        let (k, ad) = (venv.num_envs(), venv.action_dim());
+        if actions.shape() != [k, ad] {
+            return Err(value_error(format!("actions of shape {:?}, the batch is ({k}, {ad})", actions.shape())));
+        }
+        let flat = actions.as_slice().map_err(value_error)?;
+        py.detach(|| venv.step(flat)).map_err(value_error)?;
+        let done: Vec<bool> = (0..k).map(|i| venv.done(i)).collect();
+        let finals = match self.mode {
+            Autoreset::SameStep => Some((rows(py, venv.final_obs(), k)?, PyArray1::from_vec(py, done))),
+            Autoreset::NextStep => None,
+        };
+        Ok((
+            rows(py, venv.obs(), k)?,
+            PyArray1::from_slice(py, venv.rewards()),
+            PyArray1::from_slice(py, venv.terminated()),
+            PyArray1::from_slice(py, venv.truncated()),
+            batch_infos(py, venv.infos(), None)?,
+            finals,
+        ))
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<RustEnv>()?;
+    m.add_class::<RustVecEnv>()?;
     m.add("ENV_IDS", robots::ENV_IDS.to_vec())?;
     Ok(())
 }

@@ -42,4 +42,4 @@ pub use mujoco_env::actuator_space;
 pub use registry::{make, make_default, ENV_IDS};
 pub use task::Task;
 pub use task_env::TaskEnv;
-pub use vec_env::{VecEnv, VecEnvBuilder, VecEnvState};
+pub use vec_env::{Autoreset, VecEnv, VecEnvBuilder, VecEnvState};

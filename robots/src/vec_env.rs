@@ -25,9 +25,13 @@
 //! `final_obs()` is always the true next observation of the transition just taken
 //! (`(obs_before, action, rewards[i], final_obs[i], terminated[i])` is the replay-buffer tuple).
 //!
-//! Note that Gymnasium 1.x's own vector envs default to *next-step* autoreset
-//! (`AutoresetMode.NEXT_STEP`: the step after an episode ends ignores the action, resets, and
-//! returns the first observation with zero reward); we do not implement that mode.
+//! # Automatic reset: next-step
+//!
+//! Gymnasium 1.x's vector envs default to *next-step* autoreset (`AutoresetMode.NEXT_STEP`),
+//! which [`VecEnvBuilder::autoreset`] selects: the step that ends instance `i`'s episode leaves
+//! its last observation in `obs` row `i` (and in `final_obs`); the next step ignores its action,
+//! resets it and returns the first observation with reward 0, both flags false and the reset's
+//! info, counting no episode.
 //!
 //! # Seeds and determinism
 //!
@@ -55,6 +59,16 @@ enum Pool {
     Shared(Arc<rayon::ThreadPool>),
 }
 
+/// When an instance whose episode ended is reset (see the [module documentation](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Autoreset {
+    /// In the step that ended the episode (SB3's and envpool-style loops; the learners').
+    #[default]
+    SameStep,
+    /// In the step after it, which ignores the instance's action (Gymnasium 1.x's default).
+    NextStep,
+}
+
 /// One instance and its running episode statistics.
 struct Instance {
     env: Box<dyn Env>,
@@ -64,6 +78,8 @@ struct Instance {
     /// Sum of rewards and number of steps of the current episode.
     ep_return: f64,
     ep_length: usize,
+    /// Next-step autoreset: the episode ended in the last step, so the next step resets.
+    pending_reset: bool,
 }
 
 /// Builder of a [`VecEnv`]: env id, keyword parameters, instance count and thread pool.
@@ -73,9 +89,15 @@ pub struct VecEnvBuilder {
     num_envs: usize,
     pool: Pool,
     threads: Option<usize>,
+    autoreset: Autoreset,
 }
 
 impl VecEnvBuilder {
+    /// When ended episodes are reset (default [`Autoreset::SameStep`]).
+    pub fn autoreset(mut self, mode: Autoreset) -> Self {
+        self.autoreset = mode;
+        self
+    }
     /// Keyword parameters for every instance (a JSON object, as `gymnasium.make` kwargs).
     pub fn kwargs(mut self, kwargs: serde_json::Map<String, serde_json::Value>) -> Self {
         self.kwargs = kwargs;
@@ -119,7 +141,9 @@ impl VecEnvBuilder {
             }
             envs.insert(0, first);
         }
-        VecEnv::with_pool(envs, pool)
+        let mut venv = VecEnv::with_pool(envs, pool)?;
+        venv.autoreset = self.autoreset;
+        Ok(venv)
     }
 }
 
@@ -133,6 +157,10 @@ pub struct VecEnvState {
     pub ep_returns: Vec<f64>,
     pub ep_lengths: Vec<usize>,
     pub episodes: usize,
+    /// Next-step autoreset: the instances whose next step resets them (empty: none; a snapshot
+    /// from before the mode existed).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pending_reset: Vec<bool>,
 }
 
 /// K instances of one env, stepped in parallel, with batched outputs and same-step autoreset
@@ -141,6 +169,7 @@ pub struct VecEnv {
     id: String,
     instances: Vec<Instance>,
     pool: Pool,
+    autoreset: Autoreset,
     observation_space: BoxSpace,
     action_space: BoxSpace,
     obs_dim: usize,
@@ -163,7 +192,14 @@ impl VecEnv {
     /// Start building a `VecEnv` of env `id` (default: 1 instance, default kwargs, rayon's global
     /// pool).
     pub fn builder(id: &str) -> VecEnvBuilder {
-        VecEnvBuilder { id: id.into(), kwargs: serde_json::Map::new(), num_envs: 1, pool: Pool::Global, threads: None }
+        VecEnvBuilder {
+            id: id.into(),
+            kwargs: serde_json::Map::new(),
+            num_envs: 1,
+            pool: Pool::Global,
+            threads: None,
+            autoreset: Autoreset::SameStep,
+        }
     }
 
     /// `k` instances of `make(id, kwargs)`, stepped on rayon's global pool.
@@ -203,9 +239,16 @@ impl VecEnv {
             id,
             instances: envs
                 .into_iter()
-                .map(|env| Instance { env, obs: Vec::with_capacity(obs_dim), ep_return: 0.0, ep_length: 0 })
+                .map(|env| Instance {
+                    env,
+                    obs: Vec::with_capacity(obs_dim),
+                    ep_return: 0.0,
+                    ep_length: 0,
+                    pending_reset: false,
+                })
                 .collect(),
             pool,
+            autoreset: Autoreset::SameStep,
             observation_space,
             action_space,
             obs_dim,
@@ -227,7 +270,30 @@ impl VecEnv {
     /// otherwise continuing its own generator. Fills `obs` (and `final_obs`, equal to it) and
     /// `infos` with the reset observations and infos; clears rewards, flags and episode statistics.
     pub fn reset(&mut self, seed: Option<u64>) -> &[f64] {
+        self.reset_where(seed, None)
+    }
+
+    /// Reset the instances `mask` selects (Gymnasium's `reset(options={"reset_mask": mask})`),
+    /// instance `i` with seed `seed + i` when a seed is given; the others keep their episodes,
+    /// observations and infos. Rewards, flags and episode statistics are cleared for the reset
+    /// ones. Every instance must have been reset once before a step.
+    ///
+    /// # Errors
+    /// A mask whose length is not `num_envs()`.
+    pub fn reset_masked(&mut self, seed: Option<u64>, mask: &[bool]) -> Result<&[f64], EnvError> {
+        if mask.len() != self.instances.len() {
+            return Err(EnvError::Kwarg {
+                env: self.id.clone(),
+                key: "reset_mask".into(),
+                msg: format!("{} entries for {} envs", mask.len(), self.instances.len()),
+            });
+        }
+        Ok(self.reset_where(seed, Some(mask)))
+    }
+
+    fn reset_where(&mut self, seed: Option<u64>, mask: Option<&[bool]>) -> &[f64] {
         let d = self.obs_dim;
+        let chosen = |i: usize| mask.is_none_or(|m| m[i]);
         if parallel(&self.pool, self.instances.len()) {
             let items = (
                 self.instances.par_iter_mut(),
@@ -235,22 +301,30 @@ impl VecEnv {
                 self.final_obs.par_chunks_mut(d),
                 self.infos.par_iter_mut(),
             );
-            let run = || items.into_par_iter().enumerate().for_each(|(i, item)| reset_one(i, seed, item));
+            let run = || {
+                items
+                    .into_par_iter()
+                    .enumerate()
+                    .filter(|(i, _)| chosen(*i))
+                    .for_each(|(i, item)| reset_one(i, seed, item))
+            };
             match &self.pool {
                 Pool::Shared(p) => p.install(run),
                 Pool::Global => run(),
             }
         } else {
-            for (i, inst) in self.instances.iter_mut().enumerate() {
+            for (i, inst) in self.instances.iter_mut().enumerate().filter(|(i, _)| chosen(*i)) {
                 let r = i * d..(i + 1) * d;
                 reset_one(i, seed, (inst, &mut self.obs[r.clone()], &mut self.final_obs[r], &mut self.infos[i]));
             }
         }
-        self.rewards.fill(0.0);
-        self.terminated.fill(false);
-        self.truncated.fill(false);
-        self.final_returns.fill(0.0);
-        self.final_lengths.fill(0);
+        for i in (0..self.instances.len()).filter(|&i| chosen(i)) {
+            self.rewards[i] = 0.0;
+            self.terminated[i] = false;
+            self.truncated[i] = false;
+            self.final_returns[i] = 0.0;
+            self.final_lengths[i] = 0;
+        }
         self.was_reset = true;
         &self.obs
     }
@@ -287,7 +361,8 @@ impl VecEnv {
                 self.final_returns.par_iter_mut(),
                 self.final_lengths.par_iter_mut(),
             );
-            let run = || items.into_par_iter().map(step_one).try_reduce(|| 0, |x, y| Ok(x + y));
+            let mode = self.autoreset;
+            let run = || items.into_par_iter().map(|item| step_one(mode, item)).try_reduce(|| 0, |x, y| Ok(x + y));
             match &self.pool {
                 Pool::Shared(p) => p.install(run),
                 Pool::Global => run(),
@@ -296,18 +371,21 @@ impl VecEnv {
             let mut ended = 0;
             for (i, inst) in self.instances.iter_mut().enumerate() {
                 let r = i * d..(i + 1) * d;
-                ended += step_one((
-                    inst,
-                    &actions[i * a..(i + 1) * a],
-                    &mut self.obs[r.clone()],
-                    &mut self.final_obs[r],
-                    &mut self.rewards[i],
-                    &mut self.terminated[i],
-                    &mut self.truncated[i],
-                    &mut self.infos[i],
-                    &mut self.final_returns[i],
-                    &mut self.final_lengths[i],
-                ))?;
+                ended += step_one(
+                    self.autoreset,
+                    (
+                        inst,
+                        &actions[i * a..(i + 1) * a],
+                        &mut self.obs[r.clone()],
+                        &mut self.final_obs[r],
+                        &mut self.rewards[i],
+                        &mut self.terminated[i],
+                        &mut self.truncated[i],
+                        &mut self.infos[i],
+                        &mut self.final_returns[i],
+                        &mut self.final_lengths[i],
+                    ),
+                )?;
             }
             Ok(ended)
         }?;
@@ -324,6 +402,11 @@ impl VecEnv {
             ep_returns: self.instances.iter().map(|i| i.ep_return).collect(),
             ep_lengths: self.instances.iter().map(|i| i.ep_length).collect(),
             episodes: self.episodes,
+            pending_reset: if self.instances.iter().any(|i| i.pending_reset) {
+                self.instances.iter().map(|i| i.pending_reset).collect()
+            } else {
+                Vec::new()
+            },
         }
     }
 
@@ -344,7 +427,10 @@ impl VecEnv {
                 k * self.obs_dim
             )));
         }
-        if s.ep_returns.len() != k || s.ep_lengths.len() != k {
+        if s.ep_returns.len() != k
+            || s.ep_lengths.len() != k
+            || !(s.pending_reset.is_empty() || s.pending_reset.len() == k)
+        {
             return Err(bad(format!(
                 "snapshot has {} returns and {} lengths for {k} envs",
                 s.ep_returns.len(),
@@ -360,6 +446,7 @@ impl VecEnv {
             })?;
             inst.ep_return = s.ep_returns[i];
             inst.ep_length = s.ep_lengths[i];
+            inst.pending_reset = s.pending_reset.get(i).copied().unwrap_or(false);
         }
         self.obs.copy_from_slice(&s.obs);
         self.final_obs.copy_from_slice(&s.obs);
@@ -506,13 +593,25 @@ fn reset_one(
     *info = inf;
     inst.ep_return = 0.0;
     inst.ep_length = 0;
+    inst.pending_reset = false;
 }
 
-/// Step one instance into its rows of the batch buffers, resetting it if its episode ended.
-/// Returns 1 if it did, else 0.
+/// Step one instance into its rows of the batch buffers, resetting it as `mode` says when its
+/// episode ended. Returns 1 if its episode ended in this step, else 0.
 fn step_one(
+    mode: Autoreset,
     (inst, action, obs, final_obs, reward, terminated, truncated, info, final_return, final_length): StepItem<'_>,
 ) -> Result<usize, EnvError> {
+    if inst.pending_reset {
+        // Next-step autoreset: this step is the reset; the action is not applied.
+        let (o, inf) = inst.env.reset(None);
+        copy_obs(obs, &o, &*inst.env);
+        final_obs.copy_from_slice(obs);
+        (*reward, *terminated, *truncated, *info) = (0.0, false, false, inf);
+        (*final_return, *final_length) = (0.0, 0);
+        inst.pending_reset = false;
+        return Ok(0);
+    }
     let s = inst.env.step_into(action, &mut inst.obs)?;
     *reward = s.reward;
     *terminated = s.terminated;
@@ -526,8 +625,16 @@ fn step_one(
         *final_length = inst.ep_length;
         inst.ep_return = 0.0;
         inst.ep_length = 0;
-        let (o, _) = inst.env.reset(None);
-        copy_obs(obs, &o, &*inst.env);
+        match mode {
+            Autoreset::SameStep => {
+                let (o, _) = inst.env.reset(None);
+                copy_obs(obs, &o, &*inst.env);
+            }
+            Autoreset::NextStep => {
+                obs.copy_from_slice(final_obs);
+                inst.pending_reset = true;
+            }
+        }
         Ok(1)
     } else {
         *final_return = 0.0;
