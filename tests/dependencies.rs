@@ -54,7 +54,7 @@ fn uses(text: &str, name: &str) -> bool {
 fn every_listed_dependency_is_used() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut unused = Vec::new();
-    for pkg in [".", "sim", "robots", "rl"] {
+    for pkg in [".", "sim", "robots", "rl", "python"] {
         let dir = root.join(pkg);
         let manifest = std::fs::read_to_string(dir.join("Cargo.toml")).unwrap();
         let src = text_of(&[dir.join("src")]);

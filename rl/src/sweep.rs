@@ -40,7 +40,12 @@ impl Plan {
     /// every run's configuration valid (errors name the file and the run).
     pub fn load(path: &Path) -> Result<Plan> {
         let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-        let mut plan: Plan = toml::from_str(&text).with_context(|| path.display().to_string())?;
+        Plan::parse(&text, path)
+    }
+
+    /// [`Plan::load`] of `text`, the contents of `path` (which names the plan and its errors).
+    pub fn parse(text: &str, path: &Path) -> Result<Plan> {
+        let mut plan: Plan = toml::from_str(text).with_context(|| path.display().to_string())?;
         plan.name = path.file_stem().map_or("plan".into(), |s| s.to_string_lossy().to_string());
         if plan.envs.is_empty() || plan.algos.is_empty() || plan.seeds.is_empty() || plan.steps == 0 {
             bail!("{}: envs, algos and seeds must be non-empty and steps positive", path.display());

@@ -138,3 +138,15 @@ fn unknown_checkpoint_format_is_refused_by_name() {
     assert!(err.contains("state.json") && err.contains("rl-checkpoint/99") && err.contains("rl-checkpoint/1"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A buffer.bin of another run's shape (here: another observation size) is refused by name at
+/// resume; before, it loaded and the first sample indexed past its rows (issue 48).
+#[test]
+fn a_buffer_of_another_shape_is_refused() {
+    let dir = copy_of("otr-v1", "shape");
+    let other = rl::data::ReplayBuffer::new(1000, 1, 5, 1);
+    std::fs::write(dir.join("checkpoint/buffer.bin"), other.to_bytes()).unwrap();
+    let err = format!("{:#}", rl::run::Trainer::resume(&dir, None).err().expect("refused"));
+    assert!(err.contains("buffer.bin") && err.contains("the run's is"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

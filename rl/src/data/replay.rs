@@ -339,23 +339,41 @@ impl ReplayBuffer {
         out
     }
 
-    /// Inverse of [`ReplayBuffer::to_bytes`].
+    /// Inverse of [`ReplayBuffer::to_bytes`]. Every count is checked against the bytes that
+    /// remain before anything is allocated for it, and the rings' positions against their
+    /// sizes, so a damaged or hostile file is an error, never a panic or a huge allocation.
     pub fn from_bytes(b: &[u8]) -> Result<Self, String> {
         let mut c = Cursor { b, pos: 0 };
         let (od, ad, per_ring, nr) = (c.u64()?, c.u64()?, c.u64()?, c.u64()?);
+        // A ring is at least its three counts, its pending next observation and its finals' count.
+        let ring_min = od.checked_mul(4).and_then(|n| n.checked_add(4 * 8)).ok_or("replay buffer obs_dim too large")?;
+        if nr > c.remaining() / ring_min {
+            return Err(format!(
+                "replay buffer claims {nr} rings, the data holds at most {}",
+                c.remaining() / ring_min
+            ));
+        }
         let mut rings = Vec::with_capacity(nr);
-        for _ in 0..nr {
+        for i in 0..nr {
             let (head, len, stored) = (c.u64()?, c.u64()?, c.u64()?);
-            let obs = c.f32s(stored * od)?;
-            let act = c.f32s(stored * ad)?;
+            if stored > per_ring || len > stored || head > stored || (head == per_ring && per_ring > 0) {
+                return Err(format!(
+                    "replay buffer ring {i}: head {head}, len {len}, stored {stored} do not fit {per_ring} slots"
+                ));
+            }
+            let obs = c.f32s(stored.checked_mul(od).ok_or("replay buffer size overflows")?)?;
+            let act = c.f32s(stored.checked_mul(ad).ok_or("replay buffer size overflows")?)?;
             let rew = c.f32s(stored)?;
             let pending_next = c.f32s(od)?;
             let flags = c.take(stored)?.to_vec();
             let nf = c.u64()?;
             let mut finals = HashMap::new();
             for _ in 0..nf {
-                let k = c.u64()? as u32;
-                finals.insert(k, c.f32s(od)?);
+                let k = c.u64()?;
+                if k >= stored {
+                    return Err(format!("replay buffer ring {i}: a final observation for slot {k} of {stored}"));
+                }
+                finals.insert(k as u32, c.f32s(od)?);
             }
             rings.push(Ring { obs, act, rew, flags, pending_next, finals, head, len });
         }
@@ -363,6 +381,12 @@ impl ReplayBuffer {
             return Err("replay buffer data has trailing bytes".into());
         }
         Ok(ReplayBuffer { obs_dim: od, act_dim: ad, per_ring, rings })
+    }
+
+    /// (env instances, obs_dim, act_dim, slots per instance): what a checkpoint's buffer must
+    /// share with the run that resumes it.
+    pub fn shape(&self) -> (usize, usize, usize, usize) {
+        (self.rings.len(), self.obs_dim, self.act_dim, self.per_ring)
     }
 }
 
@@ -374,15 +398,23 @@ struct Cursor<'a> {
 
 impl<'a> Cursor<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], String> {
-        let s = self.b.get(self.pos..self.pos + n).ok_or("replay buffer data truncated")?;
-        self.pos += n;
+        let end = self.pos.checked_add(n).ok_or("replay buffer data truncated")?;
+        let s = self.b.get(self.pos..end).ok_or("replay buffer data truncated")?;
+        self.pos = end;
         Ok(s)
+    }
+    fn remaining(&self) -> usize {
+        self.b.len() - self.pos
     }
     fn u64(&mut self) -> Result<usize, String> {
         Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()) as usize)
     }
     fn f32s(&mut self, n: usize) -> Result<Vec<f32>, String> {
-        Ok(self.take(4 * n)?.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+        Ok(self
+            .take(n.checked_mul(4).ok_or("replay buffer data truncated")?)?
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .collect())
     }
 }
 
@@ -390,6 +422,30 @@ impl<'a> Cursor<'a> {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    /// Regression cases of tests/fuzz_parsers.rs (issue 48): counts that the data cannot hold
+    /// were allocated as given ("capacity overflow" panics), and ring positions were not checked
+    /// against the ring's size. Each is now an error.
+    #[test]
+    fn hostile_buffer_bytes_are_errors() {
+        let u = |xs: &[u64]| xs.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+        // od 1, ad 1, 4 slots per ring, 2^62 rings in 32 bytes.
+        let e = ReplayBuffer::from_bytes(&u(&[1, 1, 4, 1 << 62])).unwrap_err();
+        assert!(e.contains("rings"), "{e}");
+        // One ring whose head lies past what it stores.
+        let mut bytes = u(&[1, 1, 4, 1, 3, 0, 1]);
+        bytes.extend([0u8; 40]);
+        let e = ReplayBuffer::from_bytes(&bytes).unwrap_err();
+        assert!(e.contains("do not fit"), "{e}");
+        // A length whose byte count overflows.
+        let e = ReplayBuffer::from_bytes(&u(&[1 << 62, 1, u64::MAX, 1, 0, 0, u64::MAX])).unwrap_err();
+        assert!(e.contains("too large"), "{e}");
+        // A buffer round-trips and keeps its shape.
+        let mut buf = ReplayBuffer::new(8, 2, 3, 1);
+        buf.add(1, &[1.0, 2.0, 3.0], &[0.5], 1.0, &[2.0, 3.0, 4.0], false, false).unwrap();
+        let back = ReplayBuffer::from_bytes(&buf.to_bytes()).unwrap();
+        assert_eq!(back.shape(), buf.shape());
+    }
 
     /// Two envs, short episodes, a small ring that wraps: every sampled transition must be one
     /// that was added, with its own next observation.

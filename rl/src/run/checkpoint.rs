@@ -168,9 +168,19 @@ pub fn load_tensors(path: &Path, prefix: &str, item: &mut dyn Checkpointed) -> R
     item.load(prefix, &store).with_context(|| path.display().to_string())
 }
 
-/// The replay buffer of `dir/buffer.bin`.
-pub fn load_buffer(dir: &Path) -> Result<ReplayBuffer> {
+/// The replay buffer of `dir/buffer.bin`, which must have the shape of the run's `like`
+/// (instances, dimensions, capacity).
+pub fn load_buffer(dir: &Path, like: &ReplayBuffer) -> Result<ReplayBuffer> {
     let bpath = dir.join("buffer.bin");
     let bytes = std::fs::read(&bpath).with_context(|| format!("cannot read {}", bpath.display()))?;
-    ReplayBuffer::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", bpath.display()))
+    let buffer = ReplayBuffer::from_bytes(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", bpath.display()))?;
+    if buffer.shape() != like.shape() {
+        anyhow::bail!(
+            "{}: a buffer of (envs, obs_dim, act_dim, slots) {:?}, the run's is {:?}",
+            bpath.display(),
+            buffer.shape(),
+            like.shape()
+        );
+    }
+    Ok(buffer)
 }

@@ -205,7 +205,8 @@ impl Trainer {
         let venv = VecEnv::new(&cfg.env, &cfg.env_kwargs, 1)?;
         let mut learner = collect::off_policy::learner_for_run(&cfg, &venv)?;
         checkpoint::load_learner(&ckpt, learner.as_mut())?;
-        let buffer = checkpoint::load_buffer(&ckpt)?;
+        let like = ReplayBuffer::new(cfg.buffer_size, cfg.envs, venv.obs_dim(), venv.action_dim());
+        let buffer = checkpoint::load_buffer(&ckpt, &like)?;
         Ok((cfg, learner, buffer))
     }
 

@@ -111,8 +111,13 @@ impl RunState {
     /// follows the checkpoint's seed where the two differ.
     pub fn read(path: &Path, cfg: &mut TrainConfig) -> Result<RunState> {
         let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        RunState::parse(&text, path, cfg)
+    }
+
+    /// [`RunState::read`] of `text`, the contents of `path` (which names its errors).
+    pub fn parse(text: &str, path: &Path, cfg: &mut TrainConfig) -> Result<RunState> {
         let st: RunState =
-            serde_json::from_str(&text).with_context(|| format!("{}: not a checkpoint", path.display()))?;
+            serde_json::from_str(text).with_context(|| format!("{}: not a checkpoint", path.display()))?;
         super::checkpoint::follow_checkpoint_seed(cfg, st.seed, path);
         let want = format_of(cfg.family());
         if st.format != want {

@@ -15,8 +15,18 @@ use std::path::Path;
 /// Load `<dir>/<robot>.urdf` with its sidecar `<dir>/<robot>.toml`.
 pub fn urdf_file(urdf_path: impl AsRef<Path>) -> Result<Model, SimError> {
     let urdf_path = urdf_path.as_ref();
+    // A model file is kilobytes; the bound keeps a path to a device or a runaway file from
+    // being read without end.
+    const MAX_BYTES: u64 = 64 << 20;
     let read = |path: &Path| {
-        std::fs::read_to_string(path).map_err(|source| SimError::Io { path: path.display().to_string(), source })
+        use std::io::Read;
+        let io = |source| SimError::Io { path: path.display().to_string(), source };
+        let mut text = String::new();
+        std::fs::File::open(path).map_err(io)?.take(MAX_BYTES + 1).read_to_string(&mut text).map_err(io)?;
+        if text.len() as u64 > MAX_BYTES {
+            return Err(io(std::io::Error::other(format!("larger than {MAX_BYTES} bytes: not a model file"))));
+        }
+        Ok(text)
     };
     let urdf_text = read(urdf_path)?;
     let side_text = read(&urdf_path.with_extension("toml"))?;

@@ -264,7 +264,7 @@ impl Collect for OffPolicyCollector {
             bail!("{}: the observation normaliser does not match normalize_obs", state_path.display());
         }
         self.norm = st.normalizer.clone().map(ObsNormalizer::refreshed);
-        self.buffer = crate::run::checkpoint::load_buffer(dir)?;
+        self.buffer = crate::run::checkpoint::load_buffer(dir, &self.buffer)?;
         self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
         self.prev_obs.copy_from_slice(self.venv.obs());
         (self.act_rng, self.upd_rng) = st.replay_rngs(state_path)?;

@@ -171,7 +171,7 @@ impl Collect for PathConsistencyCollector {
 
     fn restore(&mut self, dir: &Path, st: &CollectorState, state_path: &Path) -> Result<()> {
         crate::run::checkpoint::load_learner(dir, self.learner.as_mut())?;
-        self.buffer = crate::run::checkpoint::load_buffer(dir)?;
+        self.buffer = crate::run::checkpoint::load_buffer(dir, &self.buffer)?;
         self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
         self.prev_obs.copy_from_slice(self.venv.obs());
         (self.act_rng, self.upd_rng) = st.replay_rngs(state_path)?;
