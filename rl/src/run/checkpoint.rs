@@ -45,6 +45,30 @@ pub fn find_checkpoint(out: &Path) -> Result<PathBuf> {
         .ok_or_else(|| anyhow::anyhow!("{}: no checkpoint/state.json to resume from", out.display()))
 }
 
+/// Whether `out` has got as far as one whole checkpoint: `checkpoint/` or `checkpoint.old/`
+/// exists ([`write_checkpoint`] gives those names only to complete ones; a `checkpoint.new/`
+/// alone is a first checkpoint that was never finished).
+pub fn any_checkpoint_dir(out: &Path) -> bool {
+    ["checkpoint", "checkpoint.old"].iter().any(|d| out.join(d).exists())
+}
+
+/// Remove what a run writes before its first checkpoint (metrics.csv, the exported policies, an
+/// unfinished `checkpoint.new/`), so that it can start again from step 0; config.toml is
+/// rewritten by the new start.
+pub fn clear_run_files(out: &Path) -> Result<()> {
+    let new = out.join("checkpoint.new");
+    if new.exists() {
+        std::fs::remove_dir_all(&new).with_context(|| format!("cannot remove {}", new.display()))?;
+    }
+    for f in ["metrics.csv", "policy.safetensors", "best.safetensors", "policy_avg.safetensors"] {
+        let p = out.join(f);
+        if p.exists() {
+            std::fs::remove_file(&p).with_context(|| format!("cannot remove {}", p.display()))?;
+        }
+    }
+    Ok(())
+}
+
 /// Write `out/checkpoint/` atomically: `fill` writes the files into `checkpoint.new/`, the old
 /// checkpoint is renamed to `checkpoint.old/`, the new one into place, then the old one is
 /// removed. At every instant one complete checkpoint exists under a name [`find_checkpoint`] reads.

@@ -152,13 +152,24 @@ impl Trainer {
     /// Continue the run in `out` from its checkpoint (`out/checkpoint/`, or `checkpoint.old/` if a
     /// crash came between the two renames of a checkpoint write), with its own `config.toml`;
     /// `steps` extends (or shortens) the total. metrics.csv keeps its rows up to the checkpoint.
+    /// A run stopped before its first checkpoint starts again from step 0.
     pub fn resume(out: &Path, steps: Option<usize>) -> Result<Trainer> {
         let mut cfg = checkpoint::load_config(out)?;
         if let Some(s) = steps.filter(|&s| s != cfg.steps) {
             note_schedule_horizon(&cfg, s);
             cfg.steps = s;
         }
-        let ckpt = checkpoint::find_checkpoint(out)?;
+        let ckpt = match checkpoint::find_checkpoint(out) {
+            Ok(c) => c,
+            // Stopped (or killed) before its first checkpoint: nothing to continue, so the run
+            // starts again from step 0 with its own configuration; its rows come back the same.
+            Err(_) if !checkpoint::any_checkpoint_dir(out) => {
+                eprintln!("rl train: {}: no checkpoint yet; the run starts again from step 0", out.display());
+                checkpoint::clear_run_files(out)?;
+                return Trainer::new(&cfg, out);
+            }
+            Err(e) => return Err(e),
+        };
         let state_path = ckpt.join("state.json");
         let st = RunState::read(&state_path, &mut cfg)?;
         let mut t = Trainer::build(&cfg, out)?;
