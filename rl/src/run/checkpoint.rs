@@ -126,7 +126,8 @@ pub fn truncate_metrics(out: &Path, step: usize, header: &str) -> Result<()> {
     let old = std::fs::read_to_string(&path).unwrap_or_default();
     let mut kept = format!("{header}\n");
     let columns = header.split(',').count();
-    for line in old.lines().skip(1) {
+    // Whole lines only: a row cut short by a full disk or a kill has no newline yet.
+    for line in old.split_inclusive('\n').skip(1).filter_map(|l| l.strip_suffix('\n')) {
         if line.split(',').next().and_then(|s| s.parse::<usize>().ok()).is_some_and(|s| s <= step) {
             kept.push_str(line);
             // A row written before a column was added gets NaN in it, under today's header.

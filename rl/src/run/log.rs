@@ -116,6 +116,7 @@ pub fn mean_or_nan<'a>(xs: impl ExactSizeIterator<Item = &'a f64>) -> f64 {
 /// previous row.
 pub struct RunLog {
     csv: std::fs::File,
+    csv_path: std::path::PathBuf,
     bar: Option<indicatif::ProgressBar>,
     rate: std::cell::RefCell<RecentRate>,
     total_steps: usize,
@@ -136,7 +137,7 @@ impl RunLog {
         let bar = progress.then(|| progress_bar(total_steps as u64));
         let now = std::time::Instant::now();
         let rate = std::cell::RefCell::new(RecentRate::new(RATE_WINDOW));
-        let log = RunLog { csv, bar, rate, total_steps, t0: now, wall_before, last_row: (now, step) };
+        let log = RunLog { csv, csv_path, bar, rate, total_steps, t0: now, wall_before, last_row: (now, step) };
         log.set_position(step);
         Ok(log)
     }
@@ -169,8 +170,9 @@ impl RunLog {
     /// Append `row` (flushed, so the file is current while the run goes on) and show its
     /// evaluation and the best so far on the bar.
     pub fn write(&mut self, row: &MetricsRow, best: Option<f64>) -> Result<()> {
-        row.write(&mut self.csv)?;
-        self.csv.flush()?;
+        row.write(&mut self.csv)
+            .and_then(|()| self.csv.flush())
+            .with_context(|| format!("cannot append to {}", self.csv_path.display()))?;
         if let Some(b) = &self.bar {
             let best = best.unwrap_or(row.eval.0);
             b.set_message(format!("eval {:.1} ± {:.1} (best {best:.1})", row.eval.0, row.eval.1));
