@@ -176,6 +176,10 @@ fn tail(path: &Path, n: usize) -> String {
     lines[lines.len().saturating_sub(n)..].join("\n")
 }
 
+/// The environment variable a sweep sets on the `rl train` runs it starts: such a run stops at a
+/// checkpoint once the sweep is gone (killed), instead of training on beside the next sweep.
+pub const STOP_WITH_PARENT: &str = "RL_STOP_WITH_PARENT";
+
 /// What a sweep ended with.
 #[derive(Debug, Clone, Default)]
 pub struct SweepSummary {
@@ -216,6 +220,7 @@ pub fn run_local(plan: &Plan, rl: &Path, jobs: usize, threads: usize, stop: &Ato
     let mut running: Vec<Running> = Vec::new();
     let (t0, mut last_line) = (Instant::now(), Instant::now() - Duration::from_secs(60));
     let mut forwarded = false;
+    let mut waiting: Vec<String> = Vec::new();
     loop {
         if stop.load(Ordering::SeqCst) && !forwarded {
             // A terminal's Ctrl-C reaches the children already; a `kill -INT` of the sweep does not.
@@ -226,11 +231,22 @@ pub fn run_local(plan: &Plan, rl: &Path, jobs: usize, threads: usize, stop: &Ato
         }
         while running.len() < jobs.max(1) && !stop.load(Ordering::SeqCst) {
             let Some((run, attempt)) = queue.pop_front() else { break };
+            // A run still held by an `rl train` of an earlier sweep (killed, its runs stopping at
+            // their checkpoints) is started once that one has let go of it.
+            if crate::run::checkpoint::run_dir_in_use(&run.dir) {
+                if !waiting.contains(&run.name()) {
+                    eprintln!("sweep: {} is still held by an earlier rl train; it starts once that stops", run.name());
+                    waiting.push(run.name());
+                }
+                queue.push_back((run, attempt));
+                break;
+            }
             std::fs::create_dir_all(run.dir.parent().unwrap_or(Path::new(".")))?;
             set_aside_unresumable(&run)?;
             let log = std::fs::File::create(run.log_path()).with_context(|| run.log_path().display().to_string())?;
             let child = Command::new(rl)
                 .args(run.train_args(threads))
+                .env(STOP_WITH_PARENT, "1")
                 .stdout(log.try_clone()?)
                 .stderr(log)
                 .stdin(Stdio::null())
@@ -239,7 +255,7 @@ pub fn run_local(plan: &Plan, rl: &Path, jobs: usize, threads: usize, stop: &Ato
             eprintln!("sweep: {} started{}", run.name(), if attempt > 1 { " (retry)" } else { "" });
             running.push(Running { run, child, attempt });
         }
-        if running.is_empty() {
+        if running.is_empty() && (queue.is_empty() || stop.load(Ordering::SeqCst)) {
             break;
         }
         let mut i = 0;

@@ -200,3 +200,29 @@ fn a_run_killed_in_its_first_checkpoint_write_starts_again() {
     let _ = std::fs::remove_dir_all(&alone);
     let _ = std::fs::remove_dir_all(&killed);
 }
+
+/// Two `rl train` on one run directory: the second is refused by name while the first holds it
+/// (`.lock`), and can continue the run once the first is gone (its lock dies with it).
+#[test]
+fn a_run_directory_takes_one_trainer_at_a_time() {
+    let mut args = QUICK.to_vec();
+    args.extend(["--algo", "sac", "--steps", "200000", "--eval-every", "100000", "--set", "checkpoint_every=1000"]);
+    let out = dir("lock");
+    let mut first = command(&args, &out).spawn().unwrap();
+    let t = Instant::now();
+    while !out.join("checkpoint/state.json").exists() {
+        assert!(t.elapsed() < Duration::from_secs(60), "no checkpoint within a minute");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let o = command(&args, &out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("in use by another rl train"), "{err}");
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let mut again = command(&args, &out).spawn().unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(again.try_wait().unwrap().is_none(), "the run did not continue once the first trainer was gone");
+    again.kill().unwrap();
+    again.wait().unwrap();
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -149,3 +149,75 @@ fn every_committed_plan_validates() {
         assert!(String::from_utf8_lossy(&o.stdout).contains("rl train --env"), "{}: {}", p.display(), text(&o));
     }
 }
+
+/// Every metrics row of a run without its wall-clock columns.
+fn rows(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            (0..header.len())
+                .filter(|&i| !matches!(header[i], "wall_s" | "fps"))
+                .map(|i| cells[i])
+                .collect::<Vec<_>>()
+                .join(",")
+        })
+        .collect()
+}
+
+/// The sweep process itself SIGKILLed mid-plan and started again (issue 48, item 4): its runs
+/// stop at a checkpoint once it is gone, the new sweep waits for any still holding its
+/// directory, every run ends once with the rows of a sweep left alone (none duplicated), and a
+/// run that had a checkpoint continues from it rather than from zero.
+#[test]
+fn a_killed_sweep_restarts_and_every_run_ends_once() {
+    let names = ["sac-s1", "sac-s2", "td3-s1", "td3-s2"];
+    let clean = tmp("kill-clean");
+    let o = rl(&["sweep", plan(&clean, 5000).to_str().unwrap(), "--jobs", "2"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let d = tmp("kill");
+    let p = plan(&d, 5000);
+    let runs = d.join("runs/InvertedPendulum-v4");
+    let mut sweep = Command::new(env!("CARGO_BIN_EXE_rl"))
+        .args(["sweep", p.to_str().unwrap(), "--jobs", "2"])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let step_of = |r: &str| -> u64 {
+        std::fs::read_to_string(runs.join(r).join("checkpoint/state.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["step"].as_u64())
+            .unwrap_or(0)
+    };
+    let t = std::time::Instant::now();
+    while names.iter().all(|r| step_of(r) < 2000) {
+        assert!(t.elapsed().as_secs() < 120, "no run reached a checkpoint at 2000");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    sweep.kill().unwrap();
+    sweep.wait().unwrap();
+    let had: Vec<&str> = names.iter().copied().filter(|r| step_of(r) > 0).collect();
+    let o = rl(&["sweep", p.to_str().unwrap(), "--jobs", "2"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let step = |row: &String| row.split(',').next().unwrap().parse::<u64>().unwrap();
+    for r in names {
+        let (got, want) = (rows(&runs.join(r)), rows(&clean.join("runs/InvertedPendulum-v4").join(r)));
+        // Each step once, in order (no run wrote beside another); a run stopped by the sweep's
+        // end adds the row of its stop (as Ctrl-C does); every other row is the clean sweep's.
+        let steps: Vec<u64> = got.iter().map(step).collect();
+        assert!(steps.windows(2).all(|w| w[0] < w[1]), "{r}: steps {steps:?}");
+        let want_steps: std::collections::BTreeSet<u64> = want.iter().map(step).collect();
+        let kept: Vec<String> = got.into_iter().filter(|row| want_steps.contains(&step(row))).collect();
+        assert_eq!(kept, want, "{r}: {}", text(&o));
+    }
+    for r in &had {
+        let log = std::fs::read_to_string(runs.join(format!("{r}.log"))).unwrap();
+        assert!(log.contains("resuming"), "{r} had a checkpoint but started from zero: {log}");
+    }
+    assert!(!had.is_empty());
+    let _ = std::fs::remove_dir_all(&d);
+    let _ = std::fs::remove_dir_all(&clean);
+}

@@ -295,6 +295,20 @@ impl TrainArgs {
     }
 }
 
+/// Stop the run (as Ctrl-C does: it checkpoints first) once the process that started it is gone:
+/// a run of a sweep that was killed does not train on beside the sweep that resumes it.
+fn stop_when_orphaned(stop: std::sync::Arc<std::sync::atomic::AtomicBool>) {
+    let parent = std::os::unix::process::parent_id();
+    std::thread::spawn(move || loop {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        if std::os::unix::process::parent_id() != parent {
+            eprintln!("rl train: the sweep that started this run is gone: stopping at a checkpoint");
+            stop.store(true, std::sync::atomic::Ordering::SeqCst);
+            return;
+        }
+    });
+}
+
 fn train(a: TrainArgs) -> Result<()> {
     let mut trainer = if let Some(from) = &a.branch {
         a.refuse_beside("--branch", &["--out", "--set"], "a branch is its source's run with --set keys changed")?;
@@ -349,6 +363,9 @@ fn train(a: TrainArgs) -> Result<()> {
         eprintln!("\ninterrupted: finishing the current step, evaluating and saving before exit");
         s2.store(true, std::sync::atomic::Ordering::SeqCst);
     });
+    if std::env::var_os(rl::sweep::STOP_WITH_PARENT).is_some() {
+        stop_when_orphaned(stop.clone());
+    }
     let summary = trainer.run(&rl::run::RunOptions { progress: !a.quiet }, stop)?;
     outln!(
         "done: {} steps, last eval {}, best {}{}",

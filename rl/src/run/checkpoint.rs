@@ -9,6 +9,33 @@ use crate::format::{Checkpointed, TensorStore};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
+/// The lock a run holds on its directory while it trains (`out/.lock`, an OS file lock that dies
+/// with the process): a second `rl train` on the same directory is refused by name instead of
+/// writing beside the first.
+pub fn lock_run_dir(out: &Path) -> Result<std::fs::File> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let path = out.join(".lock");
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("cannot open {}", path.display()))?;
+    match f.try_lock() {
+        Ok(()) => Ok(f),
+        Err(std::fs::TryLockError::WouldBlock) => {
+            anyhow::bail!("{}: in use by another rl train (its {} is held)", out.display(), path.display())
+        }
+        Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("cannot lock {}", path.display())),
+    }
+}
+
+/// Whether a process holds `out`'s run lock now (see [`lock_run_dir`]).
+pub fn run_dir_in_use(out: &Path) -> bool {
+    let Ok(f) = std::fs::OpenOptions::new().write(true).open(out.join(".lock")) else { return false };
+    matches!(f.try_lock(), Err(std::fs::TryLockError::WouldBlock))
+}
+
 /// A fresh run directory: created, with `config.toml` and the metrics header.
 pub fn create(out: &Path, cfg: &TrainConfig) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;

@@ -109,6 +109,8 @@ pub struct Trainer {
     next_ckpt: usize,
     stats: UpdateStats,
     wall_before: f64,
+    /// The run directory's lock, held while this trainer exists.
+    _lock: std::fs::File,
 }
 
 impl Trainer {
@@ -117,19 +119,20 @@ impl Trainer {
     /// overwritten.
     pub fn new(cfg: &TrainConfig, out: &Path) -> Result<Trainer> {
         cfg.validate()?;
+        let lock = checkpoint::lock_run_dir(out)?;
         if out.join("metrics.csv").exists() || checkpoint::find_checkpoint(out).is_ok() {
             anyhow::bail!(
                 "{}: holds a run already (metrics.csv or checkpoint/); continue it with --resume {0} or choose another --out",
                 out.display()
             );
         }
-        let t = Trainer::build(cfg, out)?;
+        let t = Trainer::build(cfg, out, lock)?;
         checkpoint::create(out, cfg)?;
         Ok(t)
     }
 
     /// The objects of a run of `cfg`, at step 0.
-    fn build(cfg: &TrainConfig, out: &Path) -> Result<Trainer> {
+    fn build(cfg: &TrainConfig, out: &Path, lock: std::fs::File) -> Result<Trainer> {
         let collector: Box<dyn Collect> = match cfg.family() {
             Family::OffPolicy => Box::new(OffPolicyCollector::new(cfg)?),
             Family::OnPolicy => Box::new(OnPolicyCollector::new(cfg)?),
@@ -145,6 +148,7 @@ impl Trainer {
             next_ckpt: cfg.checkpoint_every.max(1),
             stats: UpdateStats::default(),
             wall_before: 0.0,
+            _lock: lock,
             cfg: cfg.clone(),
         })
     }
@@ -155,6 +159,7 @@ impl Trainer {
     /// A run stopped before its first checkpoint starts again from step 0.
     pub fn resume(out: &Path, steps: Option<usize>) -> Result<Trainer> {
         let mut cfg = checkpoint::load_config(out)?;
+        let lock = checkpoint::lock_run_dir(out)?;
         if let Some(s) = steps.filter(|&s| s != cfg.steps) {
             note_schedule_horizon(&cfg, s);
             cfg.steps = s;
@@ -166,13 +171,14 @@ impl Trainer {
             Err(_) if !checkpoint::any_checkpoint_dir(out) => {
                 eprintln!("rl train: {}: no checkpoint yet; the run starts again from step 0", out.display());
                 checkpoint::clear_run_files(out)?;
+                drop(lock);
                 return Trainer::new(&cfg, out);
             }
             Err(e) => return Err(e),
         };
         let state_path = ckpt.join("state.json");
         let st = RunState::read(&state_path, &mut cfg)?;
-        let mut t = Trainer::build(&cfg, out)?;
+        let mut t = Trainer::build(&cfg, out, lock)?;
         let (tally, collected) = st.split();
         t.collector.restore(&ckpt, &collected, &state_path)?;
         *t.collector.tally_mut() = tally;
