@@ -3,10 +3,9 @@
 checks what that test checks through the Env API and the MujocoEnv accessors ``Env`` offers
 (``qpos``, ``qvel``, ``init_qpos``, ``get_body_com``, ``dt``, ``frame_skip``, ``set_state``).
 
-Not restated here yet (issue 47 lists them): test_identical_behaviour_v45, the velocity-info
-tests (test_verify_info_x_velocity / y_velocity need ``data.qvel`` before and after a step
-under MuJoCo's integrator: restated below as a finite difference of x_position), and those that
-read MuJoCo's model or data directly (test_model_object_count, test_model_sensors,
+Not restated here yet (issue 47 lists them): test_identical_behaviour_v45; the velocity-info
+tests are restated as the finite differences of qpos over dt that Gymnasium's env files compute;
+and those that read MuJoCo's model or data directly (test_model_object_count, test_model_sensors,
 test_dataset_size: they need ``env.unwrapped.model``'s MjModel fields, which our model does not
 mirror).
 """
@@ -66,6 +65,16 @@ def test_verify_info_x_velocity(env_id):
     x0 = env.unwrapped.qpos[0]
     _, _, _, _, info = step_zero(env)
     assert info["x_velocity"] == pytest.approx((env.unwrapped.qpos[0] - x0) / env.unwrapped.dt, rel=1e-12)
+
+
+def test_verify_info_y_velocity():
+    """Follows test_verify_info_y_velocity (Swimmer-v5, whose velocity is of qpos[0:2]): y_velocity
+    is the step's change of y over dt."""
+    env = make("Swimmer-v5")
+    env.reset(seed=1)
+    y0 = env.unwrapped.qpos[1]
+    _, _, _, _, info = env.step(env.action_space.sample())
+    assert info["y_velocity"] == pytest.approx((env.unwrapped.qpos[1] - y0) / env.unwrapped.dt, rel=1e-12)
 
 
 @pytest.mark.parametrize("env_id", ["Ant-v5", "Hopper-v5", "Humanoid-v5", "InvertedPendulum-v5", "Walker2d-v5"])
