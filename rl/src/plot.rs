@@ -89,31 +89,6 @@ fn physics_label(label: String, cfg: &toml::Value) -> String {
     }
 }
 
-/// A TOML value as a label shows it: a float that is an f32 widened (the config's f32 keys are
-/// written out so: 0.009999999776482582) in the f32's shortest form (0.01).
-pub(crate) fn show_value(v: &toml::Value) -> String {
-    match v.as_float() {
-        Some(x) if (x as f32) as f64 == x && x.is_finite() => {
-            let short = (x as f32).to_string();
-            if short.contains('.') {
-                short
-            } else {
-                format!("{short}.0")
-            }
-        }
-        _ => v.to_string(),
-    }
-}
-
-/// TOML values equal, integers and floats compared as numbers at f32 precision (the config's
-/// f32 keys are written out widened).
-pub(crate) fn same_value(a: &toml::Value, b: &toml::Value) -> bool {
-    match (a.as_float().or(a.as_integer().map(|i| i as f64)), b.as_float().or(b.as_integer().map(|i| i as f64))) {
-        (Some(x), Some(y)) => x as f32 == y as f32,
-        _ => a == b,
-    }
-}
-
 /// One group's curve: at each x, the mean over the seeds that reached it and its 95% CI.
 #[derive(Debug, Clone)]
 pub struct Curve {

@@ -133,16 +133,16 @@ fn config_diff(run: &toml::Table) -> Result<Vec<String>> {
                 let empty = toml::Table::new();
                 let b = base.get(k).and_then(|b| b.as_table()).unwrap_or(&empty);
                 for (kk, vv) in t {
-                    if b.get(kk).is_none_or(|bv| !plot::same_value(vv, bv)) {
-                        out.push(format!("{k}.{kk} = {}", plot::show_value(vv)));
+                    if b.get(kk).is_none_or(|bv| !crate::util::same_value(vv, bv)) {
+                        out.push(format!("{k}.{kk} = {}", crate::util::show_value(vv)));
                     }
                 }
             }
             toml::Value::Table(_) => {}
             _ if k == "algo" || k == "env" => {}
             _ => {
-                if base.get(k).is_none_or(|bv| !plot::same_value(v, bv)) {
-                    out.push(format!("{k} = {}", plot::show_value(v)));
+                if base.get(k).is_none_or(|bv| !crate::util::same_value(v, bv)) {
+                    out.push(format!("{k} = {}", crate::util::show_value(v)));
                 }
             }
         }

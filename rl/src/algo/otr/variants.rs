@@ -72,7 +72,7 @@ fn departures_from(otr: &toml::Value, name: &str) -> Vec<String> {
         .iter()
         .filter(|(k, _)| k.as_str() != "variant")
         .filter_map(|(k, want)| match otr.get(k).or_else(|| before.as_ref().and_then(|b| b.get(k))) {
-            Some(got) if !crate::plot::same_value(got, want) => Some(format!("{k}={}", crate::plot::show_value(got))),
+            Some(got) if !crate::util::same_value(got, want) => Some(format!("{k}={}", crate::util::show_value(got))),
             _ => None,
         })
         .collect()
