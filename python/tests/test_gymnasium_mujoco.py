@@ -3,11 +3,10 @@
 checks what that test checks through the Env API and the MujocoEnv accessors ``Env`` offers
 (``qpos``, ``qvel``, ``init_qpos``, ``get_body_com``, ``dt``, ``frame_skip``, ``set_state``).
 
-Not restated here yet (issue 47 lists them): test_identical_behaviour_v45; the velocity-info
-tests are restated as the finite differences of qpos over dt that Gymnasium's env files compute;
-and those that read MuJoCo's model or data directly (test_model_object_count, test_model_sensors,
-test_dataset_size: they need ``env.unwrapped.model``'s MjModel fields, which our model does not
-mirror).
+The velocity-info tests are restated as the finite differences of qpos over dt that Gymnasium's
+env files compute. Not restated: the tests that read MuJoCo's model or data directly
+(test_model_object_count, test_model_sensors, test_dataset_size: they need
+``env.unwrapped.model``'s MjModel fields, which our model does not mirror).
 """
 
 import pickle
@@ -16,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from gymnasium.utils.env_match import check_environments_match
 
 import locomotion_gym  # noqa: F401  (registers the ids)
 
@@ -124,6 +124,28 @@ def test_reset_info(env_id):
     assert len(reset_info) > 0
     _, _, _, _, step_info = step_zero(env)
     assert set(reset_info) <= set(step_info)
+
+
+# Gymnasium 1.4.0's table for test_identical_behaviour_v45, on our tasks: (task, skip obs,
+# skip reward, skip terminated, info comparison). Humanoid is not in it: "everything has changed".
+V45 = [
+    ("Ant", True, True, False, "skip"),
+    ("HalfCheetah", False, False, False, "skip"),
+    ("Hopper", False, True, False, "superset"),
+    ("InvertedPendulum", False, True, False, "superset"),
+    ("Swimmer", False, False, False, "skip"),
+    ("Walker2d", True, True, True, "keys-superset"),
+]
+
+
+@pytest.mark.parametrize("task, skip_obs, skip_rew, skip_term, info", V45)
+def test_identical_behaviour_v45(task, skip_obs, skip_rew, skip_term, info):
+    """Follows test_identical_behaviour_v45, with Gymnasium's own check_environments_match: the
+    v4 -> v5 step changes nothing but what Gymnasium's table lets change, over 100 steps."""
+    check_environments_match(
+        make(f"{task}-v4"), make(f"{task}-v5"), 100,
+        skip_obs=skip_obs, skip_rew=skip_rew, skip_terminal=skip_term, info_comparison=info,
+    )
 
 
 @pytest.mark.parametrize("env_id", ALL_IDS)
