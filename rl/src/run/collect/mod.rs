@@ -12,10 +12,32 @@ pub use path_consistency::PathConsistencyCollector;
 
 use super::Tally;
 use crate::algo::UpdateStats;
+use crate::config::TrainConfig;
 use crate::format::ExportedPolicy;
 use anyhow::Result;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use robots::VecEnv;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
+
+/// What every collector steps and counts: the run's envs, the generator of the actions taken in
+/// them (its own stream of the run's seed), and the run's counters; at step 0 the envs are reset
+/// with the run's seed.
+pub struct Rollout {
+    pub venv: VecEnv,
+    pub act_rng: ChaCha8Rng,
+    pub tally: Tally,
+}
+
+impl Rollout {
+    pub fn new(cfg: &TrainConfig) -> Result<Self> {
+        let mut venv = VecEnv::new(&cfg.env, &cfg.env_kwargs, cfg.envs)?;
+        venv.reset(Some(cfg.seed));
+        let act_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::ACT);
+        Ok(Rollout { venv, act_rng, tally: Tally::default() })
+    }
+}
 
 /// What one [`Collect::advance`] did.
 pub enum Advance {

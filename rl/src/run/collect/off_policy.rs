@@ -4,7 +4,7 @@
 //! learner the collector may keep a running average of its policy's weights (`policy_average`),
 //! evaluated and exported beside the policy and never acting.
 
-use super::{Advance, Collect, CollectorState};
+use super::{Advance, Collect, CollectorState, Rollout};
 use crate::algo::{Learner, OffPolicy};
 use crate::config::TrainConfig;
 use crate::data::{normalize, Batch, ObsNormalizer, ReplayBuffer};
@@ -35,7 +35,7 @@ fn act_squashed(policy: &SquashedGaussian, pw: &mut PolicyWorkspace, act32: &mut
 /// The env, learner, replay buffer and generators of an off-policy run.
 pub struct OffPolicyCollector {
     cfg: TrainConfig,
-    pub venv: VecEnv,
+    pub rollout: Rollout,
     pub learner: Box<dyn OffPolicy>,
     pub buffer: ReplayBuffer,
     /// The Polyak average of the policy's network (`policy_average` > 0): weights only, its
@@ -45,9 +45,7 @@ pub struct OffPolicyCollector {
     norm: Option<ObsNormalizer>,
     batch: Batch,
     pw: PolicyWorkspace,
-    act_rng: ChaCha8Rng,
     upd_rng: ChaCha8Rng,
-    tally: Tally,
     prev_obs: Vec<f64>,
     obs32: Vec<f32>,
     act32: Vec<f32>,
@@ -62,10 +60,10 @@ impl OffPolicyCollector {
     /// The objects of a run of `cfg` at step 0 (envs reset with `cfg.seed`).
     pub fn new(cfg: &TrainConfig) -> Result<Self> {
         let k = cfg.envs;
-        let mut venv = VecEnv::new(&cfg.env, &cfg.env_kwargs, k)?;
-        venv.reset(Some(cfg.seed));
+        let rollout = Rollout::new(cfg)?;
+        let venv = &rollout.venv;
         let (od, ad) = (venv.obs_dim(), venv.action_dim());
-        let learner = learner_for_run(cfg, &venv)?;
+        let learner = learner_for_run(cfg, venv)?;
         let norm = learner.normalize_obs().then(|| {
             let mut n = ObsNormalizer::new(od);
             n.update(venv.obs());
@@ -82,14 +80,12 @@ impl OffPolicyCollector {
             batch: Batch::new(learner.batch_size(), od, ad),
             pw: learner.policy().workspace(k),
             learner,
-            act_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::ACT),
             upd_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::UPDATE),
-            tally: Tally::default(),
             prev_obs: venv.obs().to_vec(),
             obs32: vec![0.0; k * od],
             act32: vec![0.0; k * ad],
             act: vec![0.0; k * ad],
-            venv,
+            rollout,
             cfg: cfg.clone(),
         })
     }
@@ -155,43 +151,50 @@ pub(crate) fn learner_for_run(cfg: &TrainConfig, venv: &VecEnv) -> Result<Box<dy
 
 impl Collect for OffPolicyCollector {
     fn tally(&self) -> &Tally {
-        &self.tally
+        &self.rollout.tally
     }
 
     fn tally_mut(&mut self) -> &mut Tally {
-        &mut self.tally
+        &mut self.rollout.tally
     }
 
     fn advance(&mut self, _stop: &AtomicBool, on_step: &mut dyn FnMut(usize)) -> Result<Advance> {
         let cfg = &self.cfg;
-        let (k, ad) = (cfg.envs, self.venv.action_dim());
-        if self.tally.step < cfg.start_steps {
-            let space = self.venv.action_space();
+        let (k, ad) = (cfg.envs, self.rollout.venv.action_dim());
+        if self.rollout.tally.step < cfg.start_steps {
+            let space = self.rollout.venv.action_space();
             for i in 0..k * ad {
                 let j = i % ad;
-                self.act[i] = self.act_rng.random_range(space.low[j]..space.high[j]);
+                self.act[i] = self.rollout.act_rng.random_range(space.low[j]..space.high[j]);
             }
         } else {
             normalize(self.norm.as_ref(), &self.prev_obs, &mut self.obs32);
-            self.learner.explore(&mut self.pw, &self.obs32, &mut self.act_rng, &mut self.act32);
+            self.learner.explore(&mut self.pw, &self.obs32, &mut self.rollout.act_rng, &mut self.act32);
             for (a, &x) in self.act.iter_mut().zip(&self.act32) {
                 *a = x as f64;
             }
         }
-        self.venv.step(&self.act)?;
-        store_step(&mut self.buffer, &self.venv, &self.prev_obs, &self.act, &mut self.tally, |_, _| {})?;
-        self.prev_obs.copy_from_slice(self.venv.obs());
+        self.rollout.venv.step(&self.act)?;
+        store_step(
+            &mut self.buffer,
+            &self.rollout.venv,
+            &self.prev_obs,
+            &self.act,
+            &mut self.rollout.tally,
+            |_, _| {},
+        )?;
+        self.prev_obs.copy_from_slice(self.rollout.venv.obs());
         if let Some(n) = &mut self.norm {
-            n.update(self.venv.obs());
+            n.update(self.rollout.venv.obs());
         }
-        self.tally.step += k;
+        self.rollout.tally.step += k;
         // Learn: updates_per_step gradient steps per env step, taken after every
         // update_every-th loop iteration for the iterations since the last.
         let bs = self.learner.batch_size();
-        let due = (self.tally.step / k).is_multiple_of(cfg.update_every);
+        let due = (self.rollout.tally.step / k).is_multiple_of(cfg.update_every);
         let mut stats = None;
-        if due && self.tally.step >= cfg.update_after && self.buffer.len() >= bs.min(self.buffer.capacity()) {
-            self.learner.set_progress(self.tally.step, cfg.steps);
+        if due && self.rollout.tally.step >= cfg.update_after && self.buffer.len() >= bs.min(self.buffer.capacity()) {
+            self.learner.set_progress(self.rollout.tally.step, cfg.steps);
             for _ in 0..k * cfg.updates_per_step * cfg.update_every {
                 self.buffer.sample(&mut self.upd_rng, bs, &mut self.batch);
                 if let Some(n) = &self.norm {
@@ -199,15 +202,15 @@ impl Collect for OffPolicyCollector {
                     n.normalize_in_place(&mut self.batch.next_obs);
                 }
                 let st = self.learner.update(&self.batch, &mut self.upd_rng);
-                self.tally.policy_step_kl(st.diag.kl);
-                self.tally.policy_step_log_std_low(st.log_std_low);
+                self.rollout.tally.policy_step_kl(st.diag.kl);
+                self.rollout.tally.policy_step_log_std_low(st.log_std_low);
                 stats = Some(st);
                 if let Some(avg) = &mut self.average {
                     polyak_update(avg.net.params_mut(), self.learner.policy().net.params(), cfg.policy_average as f32);
                 }
             }
         }
-        on_step(self.tally.step);
+        on_step(self.rollout.tally.step);
         Ok(Advance::Stepped(stats))
     }
 
@@ -241,10 +244,10 @@ impl Collect for OffPolicyCollector {
             crate::run::checkpoint::save_tensors(&dir.join(AVERAGE_FILE), AVERAGE_PREFIX, &avg.net)?;
         }
         Ok(CollectorState {
-            act_rng: robots::RngState::of(&self.act_rng),
+            act_rng: robots::RngState::of(&self.rollout.act_rng),
             upd_rng: Some(robots::RngState::of(&self.upd_rng)),
             normalizer: self.norm.clone(),
-            venv: self.venv.snapshot(),
+            venv: self.rollout.venv.snapshot(),
         })
     }
 
@@ -265,9 +268,9 @@ impl Collect for OffPolicyCollector {
         }
         self.norm = st.normalizer.clone().map(ObsNormalizer::refreshed);
         self.buffer = crate::run::checkpoint::load_buffer(dir, &self.buffer)?;
-        self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
-        self.prev_obs.copy_from_slice(self.venv.obs());
-        (self.act_rng, self.upd_rng) = st.replay_rngs(state_path)?;
+        self.rollout.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
+        self.prev_obs.copy_from_slice(self.rollout.venv.obs());
+        (self.rollout.act_rng, self.upd_rng) = st.replay_rngs(state_path)?;
         Ok(())
     }
 }

@@ -8,7 +8,7 @@
 //! exploded simulation (`info.unstable`) is dropped and its path cut at the observation it
 //! started from (counted in `dropped_unstable`). `steps` is rounded up to whole epochs.
 
-use super::{Advance, Collect, CollectorState};
+use super::{Advance, Collect, CollectorState, Rollout};
 use crate::algo::EpochSettings;
 use crate::algo::{Learner, OnPolicy, UpdateStats};
 use crate::config::TrainConfig;
@@ -19,7 +19,6 @@ use crate::run::Tally;
 use anyhow::{bail, Context, Result};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use robots::VecEnv;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -27,12 +26,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 /// [`OnPolicyCollector::epoch`] is one rollout and one update (`rl bench update` times it).
 pub struct OnPolicyCollector {
     pub cfg: TrainConfig,
-    pub venv: VecEnv,
+    pub rollout: Rollout,
     pub learner: Box<dyn OnPolicy>,
     pub batch: EpochBatch,
     pub norm: Option<ObsNormalizer>,
-    act_rng: ChaCha8Rng,
-    tally: Tally,
     epoch: EpochSettings,
     per_env: usize,
     gw: GaussianWorkspace,
@@ -55,8 +52,8 @@ impl OnPolicyCollector {
         if per_env == 0 {
             bail!("{}.steps_per_epoch ({}) must be at least envs ({k})", cfg.algo, epoch.steps_per_epoch);
         }
-        let mut venv = VecEnv::new(&cfg.env, &cfg.env_kwargs, k)?;
-        venv.reset(Some(cfg.seed));
+        let rollout = Rollout::new(cfg)?;
+        let venv = &rollout.venv;
         let (od, ad) = (venv.obs_dim(), venv.action_dim());
         let space = venv.action_space().clone();
         let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::INIT);
@@ -69,8 +66,6 @@ impl OnPolicyCollector {
         Ok(OnPolicyCollector {
             batch: EpochBatch::new(k, per_env, od, ad),
             norm: epoch.normalize_obs.then(|| ObsNormalizer::new(od)),
-            act_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::ACT),
-            tally: Tally::default(),
             epoch,
             per_env,
             gw,
@@ -80,7 +75,7 @@ impl OnPolicyCollector {
             act64: vec![0.0; k * ad],
             eval: crate::run::Evaluation::new(cfg)?,
             eval_gw: learner.policy().workspace(cfg.eval_episodes, 1),
-            venv,
+            rollout,
             learner,
             cfg: cfg.clone(),
         })
@@ -95,46 +90,47 @@ impl OnPolicyCollector {
     /// gets the step count after each vectorised step. When `stop` is raised during the rollout
     /// the epoch is abandoned and everything put back as it was at its start: `Ok(None)`.
     pub fn epoch(&mut self, stop: &AtomicBool, on_step: &mut dyn FnMut(usize)) -> Result<Option<UpdateStats>> {
-        let (k, od, ad) = (self.cfg.envs, self.venv.obs_dim(), self.venv.action_dim());
-        let start = (self.venv.snapshot(), self.act_rng.clone(), self.norm.clone(), self.tally.clone());
+        let (k, od, ad) = (self.cfg.envs, self.rollout.venv.obs_dim(), self.rollout.venv.action_dim());
+        let start =
+            (self.rollout.venv.snapshot(), self.rollout.act_rng.clone(), self.norm.clone(), self.rollout.tally.clone());
         self.batch.clear();
         for _ in 0..self.per_env {
             if stop.load(Ordering::SeqCst) {
-                self.venv.restore(&start.0)?;
-                (self.act_rng, self.norm, self.tally) = (start.1, start.2, start.3);
+                self.rollout.venv.restore(&start.0)?;
+                (self.rollout.act_rng, self.norm, self.rollout.tally) = (start.1, start.2, start.3);
                 return Ok(None);
             }
             if let Some(n) = &mut self.norm {
-                n.update(self.venv.obs());
+                n.update(self.rollout.venv.obs());
             }
-            normalize(self.norm.as_ref(), self.venv.obs(), &mut self.obs32);
+            normalize(self.norm.as_ref(), self.rollout.venv.obs(), &mut self.obs32);
             let policy = self.learner.policy();
-            policy.sample(&mut self.gw, &self.obs32, &mut self.act_rng, &mut self.act32, &mut self.act64);
-            self.venv.step(&self.act64)?;
+            policy.sample(&mut self.gw, &self.obs32, &mut self.rollout.act_rng, &mut self.act32, &mut self.act64);
+            self.rollout.venv.step(&self.act64)?;
             for i in 0..k {
                 let o = &self.obs32[i * od..(i + 1) * od];
-                if self.venv.infos()[i].unstable {
+                if self.rollout.venv.infos()[i].unstable {
                     // An exploded simulation: drop the transition, cut the path where it started.
-                    self.tally.dropped += 1;
+                    self.rollout.tally.dropped += 1;
                     self.batch.cut(i, o);
                 } else {
-                    self.batch.push(i, o, &self.act32[i * ad..(i + 1) * ad], self.venv.rewards()[i] as f32);
-                    if self.venv.terminated()[i] {
+                    self.batch.push(i, o, &self.act32[i * ad..(i + 1) * ad], self.rollout.venv.rewards()[i] as f32);
+                    if self.rollout.venv.terminated()[i] {
                         self.batch.terminate(i);
-                    } else if self.venv.truncated()[i] {
-                        normalize(self.norm.as_ref(), self.venv.final_obs_row(i), &mut self.next32);
+                    } else if self.rollout.venv.truncated()[i] {
+                        normalize(self.norm.as_ref(), self.rollout.venv.final_obs_row(i), &mut self.next32);
                         self.batch.cut(i, &self.next32);
                     }
                 }
-                if self.venv.done(i) {
-                    self.tally.episode_ended(self.venv.final_returns()[i]);
+                if self.rollout.venv.done(i) {
+                    self.rollout.tally.episode_ended(self.rollout.venv.final_returns()[i]);
                 }
             }
-            self.tally.step += k;
-            on_step(self.tally.step);
+            self.rollout.tally.step += k;
+            on_step(self.rollout.tally.step);
         }
         // The epoch's end cuts the open paths at the current observations.
-        normalize(self.norm.as_ref(), self.venv.obs(), &mut self.obs32);
+        normalize(self.norm.as_ref(), self.rollout.venv.obs(), &mut self.obs32);
         for i in 0..k {
             self.batch.cut(i, &self.obs32[i * od..(i + 1) * od]);
         }
@@ -148,11 +144,11 @@ impl OnPolicyCollector {
 
 impl Collect for OnPolicyCollector {
     fn tally(&self) -> &Tally {
-        &self.tally
+        &self.rollout.tally
     }
 
     fn tally_mut(&mut self) -> &mut Tally {
-        &mut self.tally
+        &mut self.rollout.tally
     }
 
     fn advance(&mut self, stop: &AtomicBool, on_step: &mut dyn FnMut(usize)) -> Result<Advance> {
@@ -181,17 +177,17 @@ impl Collect for OnPolicyCollector {
     fn save(&self, dir: &Path) -> Result<CollectorState> {
         crate::run::checkpoint::save_learner(dir, self.learner.as_ref())?;
         Ok(CollectorState {
-            act_rng: robots::RngState::of(&self.act_rng),
+            act_rng: robots::RngState::of(&self.rollout.act_rng),
             upd_rng: None,
             normalizer: self.norm.clone(),
-            venv: self.venv.snapshot(),
+            venv: self.rollout.venv.snapshot(),
         })
     }
 
     fn restore(&mut self, dir: &Path, st: &CollectorState, state_path: &Path) -> Result<()> {
         crate::run::checkpoint::load_learner(dir, self.learner.as_mut())?;
-        self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
-        self.act_rng = st.act_rng.to_rng().map_err(|e| anyhow::anyhow!("{}: {e}", state_path.display()))?;
+        self.rollout.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
+        self.rollout.act_rng = st.act_rng.to_rng().map_err(|e| anyhow::anyhow!("{}: {e}", state_path.display()))?;
         if self.norm.is_some() != st.normalizer.is_some() {
             bail!("{}: the observation normaliser does not match normalize_obs", state_path.display());
         }

@@ -5,7 +5,7 @@
 //! windows sampled with the recency weighting. No uniform random warm-up: the authors' agent
 //! acts with its policy from the first step.
 
-use super::{Advance, Collect, CollectorState};
+use super::{Advance, Collect, CollectorState, Rollout};
 use crate::algo::{Learner, PathConsistency, WindowSettings};
 use crate::config::TrainConfig;
 use crate::data::{ReplayBuffer, WindowBatch};
@@ -15,7 +15,6 @@ use crate::run::Tally;
 use anyhow::{bail, Context, Result};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use robots::VecEnv;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 
@@ -23,13 +22,11 @@ use std::sync::atomic::AtomicBool;
 pub struct PathConsistencyCollector {
     cfg: TrainConfig,
     settings: WindowSettings,
-    pub venv: VecEnv,
+    pub rollout: Rollout,
     pub learner: Box<dyn PathConsistency>,
     pub buffer: ReplayBuffer,
     pub batch: WindowBatch,
-    act_rng: ChaCha8Rng,
     upd_rng: ChaCha8Rng,
-    tally: Tally,
     gw: GaussianWorkspace,
     prev_obs: Vec<f64>,
     obs32: Vec<f32>,
@@ -51,8 +48,8 @@ impl PathConsistencyCollector {
         if settings.buffer_size < k {
             bail!("{}.buffer_size ({}) must be at least envs ({k})", cfg.algo, settings.buffer_size);
         }
-        let mut venv = VecEnv::new(&cfg.env, &cfg.env_kwargs, k)?;
-        venv.reset(Some(cfg.seed));
+        let rollout = Rollout::new(cfg)?;
+        let venv = &rollout.venv;
         let (od, ad) = (venv.obs_dim(), venv.action_dim());
         let space = venv.action_space().clone();
         let mut init_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::INIT);
@@ -63,9 +60,7 @@ impl PathConsistencyCollector {
         Ok(PathConsistencyCollector {
             buffer: ReplayBuffer::new(settings.buffer_size, k, od, ad),
             batch: WindowBatch::new(settings.batch_size, settings.rollout, od, ad),
-            act_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::ACT),
             upd_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ crate::util::seed_streams::UPDATE),
-            tally: Tally::default(),
             gw: learner.policy().workspace(k, 1),
             prev_obs: venv.obs().to_vec(),
             obs32: vec![0.0; k * od],
@@ -75,7 +70,7 @@ impl PathConsistencyCollector {
             eval: crate::run::Evaluation::new(cfg)?,
             eval_gw: learner.policy().workspace(cfg.eval_episodes, 1),
             learner,
-            venv,
+            rollout,
             settings,
             cfg: cfg.clone(),
         })
@@ -101,11 +96,11 @@ impl PathConsistencyCollector {
 
 impl Collect for PathConsistencyCollector {
     fn tally(&self) -> &Tally {
-        &self.tally
+        &self.rollout.tally
     }
 
     fn tally_mut(&mut self) -> &mut Tally {
-        &mut self.tally
+        &mut self.rollout.tally
     }
 
     fn advance(&mut self, _stop: &AtomicBool, on_step: &mut dyn FnMut(usize)) -> Result<Advance> {
@@ -114,8 +109,8 @@ impl Collect for PathConsistencyCollector {
             *o = x as f32;
         }
         let policy = self.learner.policy();
-        policy.sample(&mut self.gw, &self.obs32, &mut self.act_rng, &mut self.act32, &mut self.act64);
-        self.venv.step(&self.act64)?;
+        policy.sample(&mut self.gw, &self.obs32, &mut self.rollout.act_rng, &mut self.act32, &mut self.act64);
+        self.rollout.venv.step(&self.act64)?;
         // The buffer keeps the unclipped sample, whose log-probability the consistency error needs.
         for (s, &a) in self.act_stored.iter_mut().zip(&self.act32) {
             *s = a as f64;
@@ -123,25 +118,25 @@ impl Collect for PathConsistencyCollector {
         let learner = &mut self.learner;
         super::off_policy::store_step(
             &mut self.buffer,
-            &self.venv,
+            &self.rollout.venv,
             &self.prev_obs,
             &self.act_stored,
-            &mut self.tally,
+            &mut self.rollout.tally,
             |r, l| learner.episode_ended(r, l),
         )?;
-        self.prev_obs.copy_from_slice(self.venv.obs());
-        let before = self.tally.step;
-        self.tally.step += k;
+        self.prev_obs.copy_from_slice(self.rollout.venv.obs());
+        let before = self.rollout.tally.step;
+        self.rollout.tally.step += k;
         // The updates of the multiples of env_steps_per_update this step passed.
         let every = self.settings.env_steps_per_update;
-        let due = self.tally.step / every - before / every;
+        let due = self.rollout.tally.step / every - before / every;
         let mut stats = None;
         if self.buffer.len() >= self.settings.learning_starts.max(1) {
             for _ in 0..due {
                 stats = Some(self.update());
             }
         }
-        on_step(self.tally.step);
+        on_step(self.rollout.tally.step);
         Ok(Advance::Stepped(stats))
     }
 
@@ -162,19 +157,19 @@ impl Collect for PathConsistencyCollector {
         crate::run::checkpoint::save_learner(dir, self.learner.as_ref())?;
         crate::util::write_atomic(&dir.join("buffer.bin"), &self.buffer.to_bytes())?;
         Ok(CollectorState {
-            act_rng: robots::RngState::of(&self.act_rng),
+            act_rng: robots::RngState::of(&self.rollout.act_rng),
             upd_rng: Some(robots::RngState::of(&self.upd_rng)),
             normalizer: None,
-            venv: self.venv.snapshot(),
+            venv: self.rollout.venv.snapshot(),
         })
     }
 
     fn restore(&mut self, dir: &Path, st: &CollectorState, state_path: &Path) -> Result<()> {
         crate::run::checkpoint::load_learner(dir, self.learner.as_mut())?;
         self.buffer = crate::run::checkpoint::load_buffer(dir, &self.buffer)?;
-        self.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
-        self.prev_obs.copy_from_slice(self.venv.obs());
-        (self.act_rng, self.upd_rng) = st.replay_rngs(state_path)?;
+        self.rollout.venv.restore(&st.venv).with_context(|| state_path.display().to_string())?;
+        self.prev_obs.copy_from_slice(self.rollout.venv.obs());
+        (self.rollout.act_rng, self.upd_rng) = st.replay_rngs(state_path)?;
         Ok(())
     }
 }
