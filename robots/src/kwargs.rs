@@ -39,6 +39,15 @@ impl<'a> Kwargs<'a> {
             Some(v) => number(v).ok_or_else(|| self.err(key, format!("expected a number, got {v}"))),
         }
     }
+    /// A number that must be finite (`reset_noise_scale`: an infinite scale would put an
+    /// infinite state into the reset).
+    pub fn finite(&mut self, key: &str, default: f64) -> Result<f64, EnvError> {
+        let v = self.f64(key, default)?;
+        if !v.is_finite() {
+            return Err(self.err(key, format!("expected a finite number, got {v}")));
+        }
+        Ok(v)
+    }
     pub fn usize(&mut self, key: &str, default: usize) -> Result<usize, EnvError> {
         self.used.insert(key.into());
         match self.map.get(key) {

@@ -36,3 +36,17 @@ fn an_episode_from_a_seed_does_not_depend_on_the_episodes_before() {
         }
     }
 }
+
+/// An infinite `reset_noise_scale` (the string "inf", which number keys accept for ranges) is an
+/// error naming the key on every id; it made reset panic before (found by tests/fuzz_parsers.rs,
+/// issue 48).
+#[test]
+fn an_infinite_reset_noise_scale_is_refused_by_name() {
+    for id in robots::ENV_IDS {
+        let kwargs = serde_json::json!({ "reset_noise_scale": "inf" });
+        match robots::make(id, kwargs.as_object().unwrap()) {
+            Ok(_) => panic!("{id}: an infinite reset_noise_scale was taken"),
+            Err(e) => assert!(e.to_string().contains("reset_noise_scale"), "{id}: {e}"),
+        }
+    }
+}
