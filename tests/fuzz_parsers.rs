@@ -134,18 +134,31 @@ fn quiet_panics_while_fuzzing() {
 }
 
 fn fuzz_cases<T, E>(name: &str, seed: &[u8], cases: u32, parse: impl Fn(&[u8]) -> Result<T, E>) {
+    let describe = |b: &Vec<u8>| format!("{:?} ({} bytes)", String::from_utf8_lossy(b), b.len());
+    check_cases(name, inputs(seed), cases, describe, |b| drop(parse(b)));
+}
+
+/// Run `case` on `cases` values of `strategy`: each must return (not panic) within the time and
+/// memory bounds; a failure names the value as `describe` shows it.
+fn check_cases<S: Strategy>(
+    name: &str,
+    strategy: S,
+    cases: u32,
+    describe: impl Fn(&S::Value) -> String,
+    case: impl Fn(&S::Value),
+) {
     quiet_panics_while_fuzzing();
     let mut runner = TestRunner::new(Config { cases, failure_persistence: None, ..Config::default() });
-    let outcome = runner.run(&inputs(seed), |bytes| {
+    let outcome = runner.run(&strategy, |value| {
         let (live, start) = (LIVE.load(Ordering::Relaxed), Instant::now());
         PEAK.store(live, Ordering::Relaxed);
         QUIET.with(|q| q.set(true));
-        let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| drop(parse(&bytes))));
+        let caught = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| case(&value)));
         QUIET.with(|q| q.set(false));
         let (took, peak) = (start.elapsed(), PEAK.load(Ordering::Relaxed).saturating_sub(live));
-        prop_assert!(caught.is_ok(), "{name}: panicked on {:?}", String::from_utf8_lossy(&bytes));
-        prop_assert!(took < Duration::from_secs(CASE_SECONDS), "{name}: {took:?} on one input");
-        prop_assert!(peak < PEAK_BYTES, "{name}: held {peak} bytes at once for a {}-byte input", bytes.len());
+        prop_assert!(caught.is_ok(), "{name}: panicked on {}", describe(&value));
+        prop_assert!(took < Duration::from_secs(CASE_SECONDS), "{name}: {took:?} on {}", describe(&value));
+        prop_assert!(peak < PEAK_BYTES, "{name}: held {peak} bytes at once for {}", describe(&value));
         Ok(())
     });
     if let Err(e) = outcome {
@@ -238,22 +251,18 @@ fn hostile_kwargs() -> impl Strategy<Value = serde_json::Map<String, serde_json:
 
 #[test]
 fn env_kwargs_structured() {
-    let mut runner = TestRunner::new(Config { cases: cases(), failure_persistence: None, ..Config::default() });
     for id in robots::ENV_IDS {
-        let outcome = runner.run(&hostile_kwargs(), |kwargs| {
-            let start = Instant::now();
-            let caught = std::panic::catch_unwind(|| {
-                if let Ok(mut env) = robots::make(id, &kwargs) {
+        check_cases(
+            &format!("{id} kwargs"),
+            hostile_kwargs(),
+            cases(),
+            |k| format!("{k:?}"),
+            |kwargs| {
+                if let Ok(mut env) = robots::make(id, kwargs) {
                     env.reset(Some(0));
                 }
-            });
-            prop_assert!(caught.is_ok(), "{id} with {kwargs:?}: panicked");
-            prop_assert!(start.elapsed() < Duration::from_secs(CASE_SECONDS), "{id} with {kwargs:?}: too slow");
-            Ok(())
-        });
-        if let Err(e) = outcome {
-            panic!("{id} kwargs: {e}");
-        }
+            },
+        );
     }
 }
 

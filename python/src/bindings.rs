@@ -13,8 +13,6 @@ use std::sync::{Mutex, MutexGuard};
 #[pyclass(name = "RustEnv", module = "locomotion_gym._core")]
 struct RustEnv {
     env: Mutex<Box<dyn Env>>,
-    /// The step's observation buffer (no allocation in the step itself).
-    obs: Mutex<Vec<f64>>,
 }
 
 fn value_error(e: impl std::fmt::Display) -> PyErr {
@@ -47,8 +45,7 @@ impl RustEnv {
     #[new]
     fn new(env_id: &str, kwargs_json: &str) -> PyResult<Self> {
         let env = crate::make(env_id, kwargs_json).map_err(value_error)?;
-        let obs = Vec::with_capacity(env.obs_dim());
-        Ok(RustEnv { env: Mutex::new(env), obs: Mutex::new(obs) })
+        Ok(RustEnv { env: Mutex::new(env) })
     }
 
     /// Start an episode (`seed` reseeds the reset noise): the observation and the info.
@@ -70,13 +67,9 @@ impl RustEnv {
         action: PyReadonlyArray1<'py, f64>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, bool, bool, Bound<'py, PyDict>)> {
         let action = action.as_slice().map_err(value_error)?;
-        let (out, obs) = py.detach(|| {
-            let mut obs = self.obs.lock().unwrap_or_else(|p| p.into_inner());
-            let out = self.lock().step_into(action, &mut obs);
-            (out, obs.clone())
-        });
-        let out = out.map_err(value_error)?;
-        Ok((PyArray1::from_vec(py, obs), out.reward, out.terminated, out.truncated, info_dict(py, &out.info)?))
+        // The observation becomes the numpy array's buffer, so the step's own Vec is the one to hand over.
+        let s = py.detach(|| self.lock().step(action)).map_err(value_error)?;
+        Ok((PyArray1::from_vec(py, s.obs), s.reward, s.terminated, s.truncated, info_dict(py, &s.info)?))
     }
 
     /// Set (qpos, qvel) as Gymnasium's `MujocoEnv.set_state` does.

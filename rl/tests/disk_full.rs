@@ -7,7 +7,10 @@
 //! The outer test re-runs this binary inside the namespace for the inner one; where no namespace
 //! can be made (no `unshare`, user namespaces off) it says so and fails, as CI must have one.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use common::rows;
+use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -40,19 +43,6 @@ fn rl() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_rl"));
     c.stdout(Stdio::null());
     c
-}
-
-fn rows(out: &Path) -> Vec<Vec<String>> {
-    let text = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<usize> = (0..header.len()).filter(|&i| !matches!(header[i], "wall_s" | "fps")).collect();
-    lines
-        .map(|l| {
-            let cells: Vec<&str> = l.split(',').collect();
-            keep.iter().map(|&i| cells[i].to_string()).collect()
-        })
-        .collect()
 }
 
 #[test]

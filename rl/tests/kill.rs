@@ -8,6 +8,9 @@
 //! Quick form here: `KILLS` kills per family, 4 by default. Long form, by hand:
 //! `KILLS=50 cargo test --release -p rl --test kill`.
 
+mod common;
+
+use common::{checkpoint_step, rows};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
@@ -36,31 +39,9 @@ fn command(args: &[&str], out: &Path) -> Command {
     c
 }
 
-/// Every metrics row without its wall-clock columns.
-fn rows(out: &Path) -> Vec<Vec<String>> {
-    let text = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<usize> = (0..header.len()).filter(|&i| !matches!(header[i], "wall_s" | "fps")).collect();
-    lines
-        .map(|l| {
-            let cells: Vec<&str> = l.split(',').collect();
-            keep.iter().map(|&i| cells[i].to_string()).collect()
-        })
-        .collect()
-}
-
 fn policy(out: &Path, file: &str) -> Vec<(Vec<f32>, Vec<f32>)> {
     let p = rl::format::ExportedPolicy::load(&out.join(file)).unwrap_or_else(|e| panic!("{file}: {e:#}"));
     p.layers
-}
-
-/// The step the run in `out` resumes from (0 without a checkpoint), of `steps`.
-fn resumes_at(out: &Path) -> u64 {
-    let st = ["checkpoint", "checkpoint.old"]
-        .iter()
-        .find_map(|d| std::fs::read_to_string(out.join(d).join("state.json")).ok());
-    st.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()).and_then(|v| v["step"].as_u64()).unwrap_or(0)
 }
 
 fn killed_run_equals_uninterrupted(tag: &str, args: &[&str], steps: u64, seed: u64) {
@@ -81,7 +62,7 @@ fn killed_run_equals_uninterrupted(tag: &str, args: &[&str], steps: u64, seed: u
         let killed = dir(&format!("{tag}-killed"));
         loop {
             // Kill somewhere in what is left of the run (from its checkpoint on), or let it end.
-            let left = 1.0 - resumes_at(&killed) as f64 / steps as f64;
+            let left = 1.0 - checkpoint_step(&killed) as f64 / steps as f64;
             let wait = full.mul_f64((0.1 + 0.9 * left) * rng.random_range(0.05..1.0));
             let mut child = command(args, &killed).spawn().unwrap();
             let t = Instant::now();

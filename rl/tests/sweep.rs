@@ -3,6 +3,9 @@
 //! resumes each run from its checkpoint (its earlier rows kept as they were); a run that fails is
 //! retried once and reported with its log while the others finish; a bad plan is refused by name.
 
+mod common;
+
+use common::rows;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -150,23 +153,6 @@ fn every_committed_plan_validates() {
     }
 }
 
-/// Every metrics row of a run without its wall-clock columns.
-fn rows(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    lines
-        .map(|l| {
-            let cells: Vec<&str> = l.split(',').collect();
-            (0..header.len())
-                .filter(|&i| !matches!(header[i], "wall_s" | "fps"))
-                .map(|i| cells[i])
-                .collect::<Vec<_>>()
-                .join(",")
-        })
-        .collect()
-}
-
 /// The sweep process itself SIGKILLed mid-plan and started again (issue 48, item 4): its runs
 /// stop at a checkpoint once it is gone, the new sweep waits for any still holding its
 /// directory, every run ends once with the rows of a sweep left alone (none duplicated), and a
@@ -185,13 +171,7 @@ fn a_killed_sweep_restarts_and_every_run_ends_once() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let step_of = |r: &str| -> u64 {
-        std::fs::read_to_string(runs.join(r).join("checkpoint/state.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|v| v["step"].as_u64())
-            .unwrap_or(0)
-    };
+    let step_of = |r: &str| common::checkpoint_step(&runs.join(r));
     let t = std::time::Instant::now();
     while names.iter().all(|r| step_of(r) < 2000) {
         assert!(t.elapsed().as_secs() < 120, "no run reached a checkpoint at 2000");

@@ -15,3 +15,14 @@ pub fn rows(dir: &Path) -> Vec<String> {
         })
         .collect()
 }
+
+/// The step of the checkpoint a resume of the run in `dir` starts from (0 without one).
+#[allow(dead_code)] // not every test file that includes this module uses it
+pub fn checkpoint_step(dir: &Path) -> u64 {
+    rl::run::checkpoint::find_checkpoint(dir)
+        .ok()
+        .and_then(|c| std::fs::read_to_string(c.join("state.json")).ok())
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["step"].as_u64())
+        .unwrap_or(0)
+}
