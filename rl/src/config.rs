@@ -12,7 +12,7 @@ pub const DEFAULT_TOML: &str = include_str!("default.toml");
 // `TrainConfig` is made from the algorithm table (algo/registry.rs): the run's keys below, then
 // one section per algorithm, `[NAME]` in the file.
 macro_rules! train_config {
-    ($($variant:ident $name:literal $family:ident $learner:ty, $field:ident: $config:ty;)*) => {
+    ($($variant:ident $name:literal $family:ident $module:ident::{$learner:ident, $config:ident};)*) => {
         /// A training run's configuration.
         #[derive(Debug, Clone, Serialize, Deserialize)]
         #[serde(deny_unknown_fields)]
@@ -63,7 +63,7 @@ macro_rules! train_config {
             $(
                 #[doc = concat!("`[", $name, "]`: the hyperparameters of `--algo ", $name, "`.")]
                 #[serde(default, rename = $name)]
-                pub $field: $config,
+                pub $module: crate::algo::$module::$config,
             )*
         }
     };

@@ -9,17 +9,14 @@
 //! its family and constructor. Shared pieces: [`TwinQ`] (off-policy critics), [`ValueFunction`]
 //! (on-policy baseline), [`UpdateStats`] (what an update reports).
 
-pub mod ddpg;
-pub mod otr;
-pub mod ppo;
 pub mod registry;
-pub mod sac;
 pub mod stats;
-pub mod td3;
-pub mod trpo;
-pub mod trust_pcl;
 pub mod twin_q;
 pub mod value;
+
+// One module per row of the algorithm table (registry.rs).
+use registry::algo_modules;
+registry::algorithms!(algo_modules);
 
 #[cfg(test)]
 pub(crate) mod testutil;

@@ -1,8 +1,8 @@
 //! The algorithms `--algo` takes, as one table ([`algorithms!`]): per algorithm its name, its
 //! family, its learner (whose `new(config, &LearnerSpec, rng)` is the constructor of every
-//! algorithm) and its configuration section (field and type). The table makes [`Algo`], its
-//! [`Learner`] and `TrainConfig`'s sections; adding an algorithm is its file in `algo/` and its
-//! row here.
+//! algorithm) and its configuration section (module and type). The table declares the
+//! algorithms' modules and makes [`Algo`], its [`Learner`] and `TrainConfig`'s sections; adding an
+//! algorithm is its file in `algo/` and its row here.
 
 use super::{AlgoConfig, LearnerSpec};
 use super::{OffPolicy, OnPolicy, PathConsistency};
@@ -12,23 +12,33 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 /// The algorithm table, handed to the macro `$then` (which makes a part of the crate from it):
-/// `Variant "name" Family Learner, section: ConfigType;`. `name` is the algorithm's one name
-/// (`--algo`, config.toml's `algo` and its `[name]` section, metrics, labels); `section` is its
-/// field of `TrainConfig`.
+/// `Variant "name" Family module::{Learner, Config};`. `name` is the algorithm's one name
+/// (`--algo`, config.toml's `algo` and its `[name]` section, metrics, labels); `module` is its
+/// file or folder under `algo/` (declared by the table: [`algo_modules`]) and its field of
+/// `TrainConfig`; `Learner` and `Config` are the types of that module.
 macro_rules! algorithms {
     ($then:ident) => {
         $then! {
-            Otr "otr" OffPolicy crate::algo::otr::Otr, otr: crate::algo::otr::OtrConfig;
-            Sac "sac" OffPolicy crate::algo::sac::Sac, sac: crate::algo::sac::SacConfig;
-            Td3 "td3" OffPolicy crate::algo::td3::Td3, td3: crate::algo::td3::Td3Config;
-            Ddpg "ddpg" OffPolicy crate::algo::ddpg::Ddpg, ddpg: crate::algo::ddpg::DdpgConfig;
-            Ppo "ppo" OnPolicy crate::algo::ppo::Ppo, ppo: crate::algo::ppo::PpoConfig;
-            Trpo "trpo" OnPolicy crate::algo::trpo::Trpo, trpo: crate::algo::trpo::TrpoConfig;
-            TrustPcl "trust-pcl" PathConsistency crate::algo::trust_pcl::TrustPcl, trust_pcl: crate::algo::trust_pcl::TrustPclConfig;
+            Otr "otr" OffPolicy otr::{Otr, OtrConfig};
+            Sac "sac" OffPolicy sac::{Sac, SacConfig};
+            Td3 "td3" OffPolicy td3::{Td3, Td3Config};
+            Ddpg "ddpg" OffPolicy ddpg::{Ddpg, DdpgConfig};
+            Ppo "ppo" OnPolicy ppo::{Ppo, PpoConfig};
+            Trpo "trpo" OnPolicy trpo::{Trpo, TrpoConfig};
+            TrustPcl "trust-pcl" PathConsistency trust_pcl::{TrustPcl, TrustPclConfig};
         }
     };
 }
 pub(crate) use algorithms;
+
+/// The table's modules, declared where it is expanded (`algo/mod.rs`). rustfmt does not look
+/// inside macros, so `.ci/run` checks these files by name.
+macro_rules! algo_modules {
+    ($($variant:ident $name:literal $family:ident $module:ident::{$learner:ident, $config:ident};)*) => {
+        $(pub mod $module;)*
+    };
+}
+pub(crate) use algo_modules;
 
 /// How an algorithm gathers its experience.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -51,7 +61,7 @@ pub enum Learner {
 
 /// [`Algo`] and what depends on the algorithm alone, from the table.
 macro_rules! algo_from_table {
-    ($($variant:ident $name:literal $family:ident $learner:ty, $field:ident: $config:ty;)*) => {
+    ($($variant:ident $name:literal $family:ident $module:ident::{$learner:ident, $config:ident};)*) => {
         /// An algorithm of `rl train --algo` (its name in config.toml and metrics).
         #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, clap::ValueEnum)]
         pub enum Algo {
@@ -76,7 +86,7 @@ macro_rules! algo_from_table {
             /// Its section of the configuration.
             pub fn section(self, cfg: &TrainConfig) -> &dyn AlgoConfig {
                 match self {
-                    $(Algo::$variant => &cfg.$field,)*
+                    $(Algo::$variant => &cfg.$module,)*
                 }
             }
 
@@ -84,7 +94,7 @@ macro_rules! algo_from_table {
             /// algorithm without presets (where `variant` is an unknown key).
             pub fn preset(self, name: &str) -> Option<Result<toml::Value>> {
                 match self {
-                    $(Algo::$variant => <$config as AlgoConfig>::preset(name),)*
+                    $(Algo::$variant => <crate::algo::$module::$config as AlgoConfig>::preset(name),)*
                 }
             }
 
@@ -93,7 +103,7 @@ macro_rules! algo_from_table {
             /// from it.
             pub fn label(self, section: Option<&toml::Value>) -> String {
                 match (self, section) {
-                    $((Algo::$variant, Some(t)) => <$config as AlgoConfig>::label(t).unwrap_or_else(|| $name.to_string()),)*
+                    $((Algo::$variant, Some(t)) => <crate::algo::$module::$config as AlgoConfig>::label(t).unwrap_or_else(|| $name.to_string()),)*
                     _ => self.name().to_string(),
                 }
             }
@@ -104,7 +114,7 @@ macro_rules! algo_from_table {
             /// networks initialised from `rng`.
             pub fn new(cfg: &TrainConfig, spec: &LearnerSpec, rng: &mut ChaCha8Rng) -> Result<Learner> {
                 Ok(match cfg.algo {
-                    $(Algo::$variant => Learner::$family(Box::new(<$learner>::new(cfg.$field.clone(), spec, rng)?)),)*
+                    $(Algo::$variant => Learner::$family(Box::new(crate::algo::$module::$learner::new(cfg.$module.clone(), spec, rng)?)),)*
                 })
             }
         }

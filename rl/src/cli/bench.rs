@@ -47,8 +47,10 @@ pub enum BenchCmd {
     /// for ppo and trpo, policy updates (whole epochs: rollout plus update) per second; for
     /// trust-pcl, updates with their env_steps_per_update env steps per second.
     Update {
-        #[arg(long, value_enum, default_value = "otr")]
-        algo: rl::algo::Algo,
+        /// The algorithm (default: the configuration's, the embedded default's unless --config
+        /// names one).
+        #[arg(long, value_enum)]
+        algo: Option<rl::algo::Algo>,
         #[arg(long, default_value = "Hopper-v4")]
         env: String,
         /// Timed updates (after 10 warm-up updates).
@@ -105,25 +107,24 @@ pub fn run(cmd: BenchCmd) -> Result<()> {
             let (cfg, learner, buf) = rl::run::Trainer::checkpointed_learner(std::path::Path::new(&run), threads)?;
             update(cfg, learner, buf, updates, json)
         }
-        BenchCmd::Update { algo, env, epochs, config, threads, set, json, .. } if algo.is_on_policy() => {
-            update_on_policy(algo, &env, epochs, config.as_deref(), threads, &set, json)
-        }
-        BenchCmd::Update { algo, env, updates, config, threads, set, json, .. }
-            if algo.family() == rl::algo::Family::PathConsistency =>
-        {
-            update_path_consistency(algo, &env, updates, config.as_deref(), threads, &set, json)
-        }
-        BenchCmd::Update { algo, env, updates, config, threads, set, json, .. } => {
-            let (cfg, learner, buf) = fresh_learner(algo, &env, config.as_deref(), threads, &set)?;
-            update(cfg, learner, buf, updates, json)
+        BenchCmd::Update { run: None, algo, env, updates, epochs, config, threads, set, json } => {
+            let cfg = bench_config(algo, &env, config.as_deref(), threads, &set)?;
+            match cfg.algo.family() {
+                rl::algo::Family::OnPolicy => update_on_policy(cfg, epochs, json),
+                rl::algo::Family::PathConsistency => update_path_consistency(cfg, updates, json),
+                rl::algo::Family::OffPolicy => {
+                    let (learner, buf) = fresh_learner(&cfg)?;
+                    update(cfg, learner, buf, updates, json)
+                }
+            }
         }
     }
 }
 
 /// The configuration a bench runs: `config` (TOML over the default) or the default, with the
-/// algorithm, env and (if given) learner threads of the command line.
+/// env and (if given) the algorithm and learner threads of the command line.
 fn bench_config(
-    algo: rl::algo::Algo,
+    algo: Option<rl::algo::Algo>,
     env_id: &str,
     config: Option<&str>,
     threads: Option<usize>,
@@ -135,23 +136,17 @@ fn bench_config(
     };
     let mut cfg = cfg.with_settings(settings)?;
     cfg.env = env_id.to_string();
-    cfg.algo = algo;
+    cfg.algo = algo.unwrap_or(cfg.algo);
     cfg.threads = threads.unwrap_or(cfg.threads);
     Ok(cfg)
 }
 
-/// Fresh networks of `algo` on `env_id` and a buffer of 5000 random transitions.
-fn fresh_learner(
-    algo: rl::algo::Algo,
-    env_id: &str,
-    config: Option<&str>,
-    threads: Option<usize>,
-    settings: &[String],
-) -> Result<(rl::config::TrainConfig, Box<dyn rl::algo::OffPolicy>, rl::data::ReplayBuffer)> {
+/// Fresh networks of `cfg`'s off-policy algorithm on its env and a buffer of 5000 random
+/// transitions.
+fn fresh_learner(cfg: &rl::config::TrainConfig) -> Result<(Box<dyn rl::algo::OffPolicy>, rl::data::ReplayBuffer)> {
     use rand::SeedableRng;
-    let cfg = bench_config(algo, env_id, config, threads, settings)?;
     cfg.validate()?;
-    let mut env = robots::make_default(env_id)?;
+    let mut env = robots::make_default(&cfg.env)?;
     let space = env.action_space();
     let (od, ad) = (env.obs_dim(), env.action_dim());
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
@@ -165,7 +160,7 @@ fn fresh_learner(
         buf.add(0, &obs, &a, s.reward, &s.obs, s.terminated, done)?;
         obs = if done { env.reset(None).0 } else { s.obs };
     }
-    Ok((cfg, learner, buf))
+    Ok((learner, buf))
 }
 
 /// An update loop as in training: one env step (policy action, stored in the buffer) and one
@@ -241,16 +236,7 @@ fn update(
 /// envs and hyperparameters, `env_steps_per_update` policy steps stored in the replay buffer and
 /// one update on sampled windows, timed after the buffer holds `learning_starts` transitions and
 /// 10 warm-up updates.
-fn update_path_consistency(
-    algo: rl::algo::Algo,
-    env_id: &str,
-    updates: usize,
-    config: Option<&str>,
-    threads: Option<usize>,
-    settings: &[String],
-    as_json: bool,
-) -> Result<()> {
-    let cfg = bench_config(algo, env_id, config, threads, settings)?;
+fn update_path_consistency(cfg: rl::config::TrainConfig, updates: usize, as_json: bool) -> Result<()> {
     time_path_consistency(rl::run::PathConsistencyCollector::new(&cfg)?, updates, as_json)
 }
 
@@ -305,19 +291,11 @@ fn time_path_consistency(mut core: rl::run::PathConsistencyCollector, updates: u
 /// hyperparameters: steps_per_epoch env steps from the policy, then the policy update and the
 /// value iterations), timed after one warm-up epoch. `updates_per_s` is epochs (policy updates)
 /// per second; `env_steps_per_s` is epochs times steps_per_epoch per second.
-fn update_on_policy(
-    algo: rl::algo::Algo,
-    env_id: &str,
-    epochs: usize,
-    config: Option<&str>,
-    threads: Option<usize>,
-    settings: &[String],
-    as_json: bool,
-) -> Result<()> {
-    let cfg = bench_config(algo, env_id, config, threads, settings)?;
+fn update_on_policy(cfg: rl::config::TrainConfig, epochs: usize, as_json: bool) -> Result<()> {
     if epochs == 0 {
         bail!("--epochs must be positive");
     }
+    let (algo, env_id) = (cfg.algo, cfg.env.as_str());
     let mut core = rl::run::OnPolicyCollector::new(&cfg)?;
     let per_epoch = core.steps_per_epoch();
     let stop = std::sync::atomic::AtomicBool::new(false);
