@@ -150,7 +150,7 @@ fn fresh_learner(cfg: &rl::config::TrainConfig) -> Result<(Box<dyn rl::algo::Off
     let space = env.action_space();
     let (od, ad) = (env.obs_dim(), env.action_dim());
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let learner = rl::algo::Learner::off_policy(&cfg, &cfg.learner_spec(od, &space.low, &space.high, 0), &mut rng)?;
+    let learner = rl::algo::Learner::off_policy(cfg, &cfg.learner_spec(od, &space.low, &space.high, 0), &mut rng)?;
     let mut buf = rl::data::ReplayBuffer::new(100_000, 1, od, ad);
     let (mut obs, _) = env.reset(Some(0));
     for _ in 0..5000 {
