@@ -4,8 +4,9 @@
 //! JSON, the URDF and its sidecar TOML, trace JSON lines, the plan TOML, the policy and
 //! checkpoint safetensors, buffer.bin and state.json.
 //!
-//! Quick form (CI): `FUZZ_CASES` cases per parser, 300 by default. Long form, by hand:
-//! `FUZZ_CASES=1000000 cargo test --release --test fuzz_parsers -- --test-threads 2`.
+//! Quick form (CI): `FUZZ_CASES` cases per parser, 300 by default, and `FUZZ_RESUME_CASES` per
+//! file of the whole resume, 60 by default. Long form, by hand: `FUZZ_CASES=1000000
+//! FUZZ_RESUME_CASES=20000 cargo test --release --test fuzz_parsers -- --test-threads 1`.
 //! Each case is bounded in time (`CASE_SECONDS`) and in the bytes it may hold live at once
 //! (`PEAK_BYTES`, by the counting allocator below; a request above `REFUSE_BYTES` is refused,
 //! which aborts the binary: that is a failure too).
@@ -307,6 +308,18 @@ fn checkpoint_safetensors_and_buffer() {
     fuzz("buffer.bin", &seed, rl::data::ReplayBuffer::from_bytes);
 }
 
+#[test]
+fn state_json() {
+    let run = "rl/tests/data/checkpoints/otr-v1";
+    let cfg = rl::config::TrainConfig::from_toml_over_default(
+        &String::from_utf8(fixture(&format!("{run}/config.toml"))).unwrap(),
+    )
+    .unwrap();
+    let seed = fixture(&format!("{run}/checkpoint/state.json"));
+    let path = std::path::Path::new("state.json");
+    fuzz("state.json", &seed, |b| rl::run::state::RunState::parse(&text(b), path, &mut cfg.clone()).map(|_| ()));
+}
+
 /// A resume from the committed checkpoint with one of its files replaced by a hostile one: an
 /// error naming the file, never a panic; what reads every file (state.json's env and generator
 /// states included) is exercised, not only each parser.
@@ -326,8 +339,8 @@ fn resume_from_hostile_checkpoint_files() {
         }
         let target = dir.join("checkpoint").join(name);
         let seed = std::fs::read(&target).unwrap();
-        // A resume builds envs and a learner: fewer cases in the quick form.
-        let n = if std::env::var("FUZZ_CASES").is_ok() { cases() } else { 60 };
+        // A resume builds envs and a learner (~5 ms): its own, smaller count.
+        let n = std::env::var("FUZZ_RESUME_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(60);
         fuzz_cases(&format!("resume with a hostile {name}"), &seed, n, |b| {
             std::fs::write(&target, b).unwrap();
             rl::run::Trainer::resume(&dir, None).map(|_| ())
