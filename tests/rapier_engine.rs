@@ -2,7 +2,7 @@
 //! `robots::make(id, {"physics": "rapier"})` replays each line of a committed mujoco 4.0.1 trace
 //! from the line's state with its action (`rl replay --trace T --kwargs '{"physics":"rapier"}'
 //! --report` is the same computation). The figures are printed (`-- --nocapture`); the bounds
-//! are 2x what was measured on 2026-12-18 (AMD EPYC Zen 1), so that a change that moves the
+//! are 2x what was measured (`MEASURED`, its date and machine there), so that a change that moves the
 //! engine further from MuJoCo fails.
 
 use robots::trace::{fidelity, replay_onestep, Fidelity, Trace};
@@ -29,22 +29,23 @@ fn report(id: &str, extra: serde_json::Value) -> Fidelity {
     f
 }
 
-/// Per id, with the default substeps, the soft limits and contacts mapped from solref/solimp and
-/// rapier's soft constraints without their stabilization pass (2026-12-18, AMD EPYC Zen 3):
-/// next_qpos max-error median and p95 over all lines, the median over constraint-free lines, and
-/// next_qvel RMS/std. Issue 15's targets for the tasks with contacts: median <= 1e-3, p95 <= 1e-2,
-/// constraint-free <= 1e-4, RMS/std <= 0.1.
+/// Per id, with the default substeps, the soft limits and contacts mapped from solref/solimp,
+/// rapier's soft constraints without their stabilization pass and the velocity-product forces
+/// explicit (vendor patch 0001; 2026-12-24, AMD EPYC Zen 3): next_qpos max-error median and p95
+/// over all lines, the median over constraint-free lines, and next_qvel RMS/std. Issue 15's
+/// targets for the tasks with contacts: median <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-4,
+/// RMS/std <= 0.1.
 const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
-    ("InvertedPendulum-v4", 7.36e-4, 8.94e-3, 1.74e-4, 0.0725),
-    ("Hopper-v4", 2.41e-4, 3.49e-3, 5.07e-5, 0.0821),
-    ("Walker2d-v4", 4.01e-3, 4.39e-2, 2.67e-4, 0.139),
-    // Its constraint-free error is rapier's semi-implicit Coriolis term (3.5e-11 without it).
-    ("HalfCheetah-v4", 8.32e-3, 5.32e-2, 3.41e-3, 0.147),
+    ("InvertedPendulum-v4", 7.63e-4, 8.94e-3, 1.76e-4, 0.0725),
+    ("Hopper-v4", 2.41e-4, 3.49e-3, 5.08e-5, 0.0821),
+    ("Walker2d-v4", 4.02e-3, 4.38e-2, 2.85e-4, 0.139),
+    // Constraint-free: MuJoCo's Euler to round-off (3.4e-3 with rapier's semi-implicit Coriolis).
+    ("HalfCheetah-v4", 7.16e-3, 5.13e-2, 3.53e-11, 0.141),
     // Fluid forces from MuJoCo's model, held over the timestep's 16 rapier substeps.
     ("Swimmer-v4", 4.13e-4, 1.83e-3, 4.08e-4, 0.0139),
     // Free roots: rapier's free root at the torso's centre of mass.
-    ("Ant-v4", 2.33e-2, 4.07e-2, 2.92e-3, 0.198),
-    ("Humanoid-v4", 8.53e-3, 6.22e-2, 4.04e-4, 0.185),
+    ("Ant-v4", 2.33e-2, 4.07e-2, 2.92e-3, 0.200),
+    ("Humanoid-v4", 8.52e-3, 6.22e-2, 4.49e-4, 0.185),
 ];
 
 /// Each id within 2x its measured figures (the errors are deterministic; 2x leaves room for a
@@ -115,6 +116,17 @@ fn ant_contact_forces_come_from_rapier_contacts() {
     assert!(both > 10 * theirs_only.max(1) / 2 && cosine > 0.5, "{both} {theirs_only} {ours_only} {cosine}");
 }
 
+/// Issue 44's constraint-free target for HalfCheetah (MuJoCo's Euler): <= 1e-9 with the explicit
+/// velocity-product forces, the default; rapier's own semi-implicit integration stays available
+/// (`"rapier_coriolis": "implicit"`) and is 1e-3 away.
+#[test]
+fn half_cheetah_is_mujocos_euler_where_nothing_touches() {
+    let explicit = report("HalfCheetah-v4", json!({}));
+    assert!(explicit.free_qpos_err_median <= 1e-9, "{explicit:?}");
+    let implicit = report("HalfCheetah-v4", json!({"rapier_coriolis": "implicit"}));
+    assert!(implicit.free_qpos_err_median > 1e-4, "{implicit:?}");
+}
+
 /// `rapier_substeps` reaches the engine: one substep instead of RK4's default 16 moves Hopper's
 /// constraint-free lines away from MuJoCo's RK4 (measured 8e-4 at 1 substep, 5e-5 at 16).
 #[test]
@@ -133,6 +145,10 @@ fn bad_physics_choices_are_errors() {
     assert!(e.contains("'rapier_substeps'") && e.contains("rapier"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_substeps": 0}));
     assert!(e.contains("'rapier_substeps'"), "{e}");
+    let e = err("Hopper-v4", json!({"rapier_coriolis": "explicit"}));
+    assert!(e.contains("'rapier_coriolis'") && e.contains("rapier"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_coriolis": "semi"}));
+    assert!(e.contains("'rapier_coriolis'") && e.contains("explicit, implicit"), "{e}");
 }
 
 /// An env on rapier is a full env: reset is seeded, a clone steps as the original does (its

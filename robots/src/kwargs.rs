@@ -104,7 +104,8 @@ impl<'a> Kwargs<'a> {
     }
     /// The engine that steps the env, which every env takes: `physics` ("mujoco", the default, or
     /// "rapier") and, with rapier, `rapier_substeps` (solver substeps per timestep; default by
-    /// the model's integrator, `sim::rapier::default_substeps`).
+    /// the model's integrator, `sim::rapier::default_substeps`) and `rapier_coriolis`
+    /// ("explicit", the default, or "implicit", rapier's own: `sim::rapier::Coriolis`).
     pub fn engine_options(&mut self) -> Result<sim::EngineOptions, EnvError> {
         let physics = match self.string("physics")? {
             None => sim::Physics::Mujoco,
@@ -118,7 +119,14 @@ impl<'a> Kwargs<'a> {
             Some(_) => Some(self.usize("rapier_substeps", 1)?),
         };
         self.used.insert("rapier_substeps".into());
-        Ok(sim::EngineOptions { physics, rapier_substeps })
+        let rapier_coriolis = match self.string("rapier_coriolis")? {
+            None => None,
+            Some(_) if physics != sim::Physics::Rapier => {
+                return Err(self.err("rapier_coriolis", "only with \"physics\": \"rapier\""));
+            }
+            Some(s) => Some(s.parse().map_err(|msg: String| self.err("rapier_coriolis", msg))?),
+        };
+        Ok(sim::EngineOptions { physics, rapier_substeps, rapier_coriolis })
     }
     /// The keys every env reads last, `render_mode` (no effect here) and the engine options
     /// ([`Kwargs::engine_options`]), then [`Kwargs::finish`]. Returns the engine options.

@@ -12,7 +12,10 @@
 //! to change behaviour regenerates them and says why in its commit. The rapier cases were
 //! regenerated once since: a reset now returns the rapier world to the one built (issue 47's
 //! check_env found that an episode from a seed depended on the episodes before it, through
-//! rapier's contact warm start); their first episodes are unchanged.
+//! rapier's contact warm start); their first episodes are unchanged. With vendor patch 0001 the
+//! rapier engine integrates the velocity-product forces explicitly by default (issue 44): the
+//! cases with `"rapier_coriolis": "implicit"` are the earlier rapier hashes, unchanged (the
+//! patch leaves rapier's own integration bit for bit), and the default's were generated then.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -146,20 +149,34 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Ant-v5", r#"{}"#, 0x0ebd46bd8b83f789),
     ("Humanoid-v4", r#"{}"#, 0xcf5fcca1df32b4dc),
     ("Humanoid-v5", r#"{}"#, 0x8324a869392bb776),
-    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0xbf52d535b41c5d29),
-    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x179387992de15c89),
-    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0xfcaaf1719cd56aa2),
-    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0x32fe3937ba7e6688),
-    ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0x46a78798305d135c),
-    ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0x11c6155a05edda63),
-    ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0xe089ec02bb49ddb9),
-    ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0x8c558999cea23d2f),
-    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0xd1cc618cff799190),
-    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0x2e1f66c5eb64b5ee),
-    ("Ant-v4", r#"{"physics": "rapier"}"#, 0xc228920d82553bce),
-    ("Ant-v5", r#"{"physics": "rapier"}"#, 0x91c1bf09daf1ecc7),
-    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x92670dfcf5be10fd),
-    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0xc9d276ab53f5d9a8),
+    ("Hopper-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xbf52d535b41c5d29),
+    ("Hopper-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x179387992de15c89),
+    ("Walker2d-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xfcaaf1719cd56aa2),
+    ("Walker2d-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x32fe3937ba7e6688),
+    ("InvertedPendulum-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x46a78798305d135c),
+    ("InvertedPendulum-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x11c6155a05edda63),
+    ("Swimmer-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xe089ec02bb49ddb9),
+    ("Swimmer-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x8c558999cea23d2f),
+    ("HalfCheetah-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xd1cc618cff799190),
+    ("HalfCheetah-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x2e1f66c5eb64b5ee),
+    ("Ant-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xc228920d82553bce),
+    ("Ant-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x91c1bf09daf1ecc7),
+    ("Humanoid-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x92670dfcf5be10fd),
+    ("Humanoid-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xc9d276ab53f5d9a8),
+    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0x0d4c6a0e76e5785a),
+    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x1c5afc521591ecda),
+    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0xb865fd8796bfb47f),
+    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0xb993e3d93ef845e2),
+    ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0x9054726551f2eb88),
+    ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0x515a14ef627b5247),
+    ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0x492eaf6e7c5cedd1),
+    ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0xef203fa5b907a5c3),
+    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x6e41893e5121e3e5),
+    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0xe13c7e52e9b9c3eb),
+    ("Ant-v4", r#"{"physics": "rapier"}"#, 0xa5200f0453e86d43),
+    ("Ant-v5", r#"{"physics": "rapier"}"#, 0x68874ec224b6f3bc),
+    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x559cfd3bc8951a8a),
+    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0xeb21cd6306323627),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0x128a3954245115e5),
     ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x8697e90bd3cadcb4),
     ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xb7fee81ca586fbde),
@@ -212,6 +229,7 @@ fn print_golden_hashes() {
 /// The cases [`GOLDEN`] covers: every id by default and on rapier, and the keyword variants.
 fn cases() -> Vec<(&'static str, &'static str)> {
     let mut c: Vec<(&str, &str)> = robots::ENV_IDS.iter().map(|&id| (id, "{}")).collect();
+    c.extend(robots::ENV_IDS.iter().map(|&id| (id, r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#)));
     c.extend(robots::ENV_IDS.iter().map(|&id| (id, r#"{"physics": "rapier"}"#)));
     c.push(("Ant-v4", r#"{"use_contact_forces": true}"#));
     c.push(("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#));

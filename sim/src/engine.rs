@@ -5,7 +5,7 @@
 use crate::data::Data;
 use crate::derived::{self, Derived};
 use crate::model::Model;
-use crate::rapier::{default_substeps, RapierEngine};
+use crate::rapier::{default_substeps, Coriolis, RapierEngine};
 use crate::SimError;
 
 /// Which engine steps a simulation (the env keyword parameter `physics`).
@@ -42,11 +42,13 @@ impl std::str::FromStr for Physics {
 }
 
 /// The engine a simulation is built with: which physics, and rapier's substeps per timestep
-/// (`None`: the measured default for the model's integrator, [`default_substeps`]).
+/// (`None`: the measured default for the model's integrator, [`default_substeps`]) and its
+/// integration of the velocity-product forces (`None`: [`Coriolis::Explicit`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct EngineOptions {
     pub physics: Physics,
     pub rapier_substeps: Option<usize>,
+    pub rapier_coriolis: Option<Coriolis>,
 }
 
 /// The engine of one simulation. Cloning gives an independent copy of its state.
@@ -68,7 +70,8 @@ impl Engine {
             Physics::Mujoco => Engine::Mujoco,
             Physics::Rapier => {
                 let n = options.rapier_substeps.unwrap_or_else(|| default_substeps(model));
-                let world = Box::new(RapierEngine::new(model, n)?);
+                let mut world = Box::new(RapierEngine::new(model, n)?);
+                world.set_coriolis(options.rapier_coriolis.unwrap_or_default());
                 Engine::Rapier { initial: world.clone(), world }
             }
         })

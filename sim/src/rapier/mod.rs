@@ -54,6 +54,38 @@ pub fn default_substeps(model: &Model) -> usize {
     }
 }
 
+/// How the multibody integrates its velocity-product forces (Coriolis, centrifugal,
+/// gyroscopic): explicitly (vendor patch 0001, `Multibody::set_explicit_coriolis`), as MuJoCo's
+/// integrators do, or by rapier's own semi-implicit solve. Explicit is the engine's default:
+/// HalfCheetah's constraint-free one-step error falls from 3.4e-3 to 3.5e-11 and a step costs
+/// one factorisation instead of two (docs/simulator.md, "The rapier engine").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Coriolis {
+    /// The forces at the step's velocities and the plain mass matrix (with armature, `dt`
+    /// damping): one factorisation per substep, and MuJoCo's Euler step with one substep.
+    #[default]
+    Explicit,
+    /// rapier's own: the accelerations solved with the mass matrix plus `dt` times the forces'
+    /// velocity derivative, falling back to the plain matrix when that adds energy.
+    Implicit,
+}
+
+impl Coriolis {
+    /// The names the keyword parameter takes.
+    pub const NAMES: [&'static str; 2] = ["explicit", "implicit"];
+}
+
+impl std::str::FromStr for Coriolis {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "implicit" => Ok(Coriolis::Implicit),
+            "explicit" => Ok(Coriolis::Explicit),
+            _ => Err(format!("unknown Coriolis integration '{s}' (expected one of {})", Coriolis::NAMES.join(", "))),
+        }
+    }
+}
+
 /// One robot in its own rapier world.
 pub struct RapierEngine {
     pub robot: RapierRobot,
@@ -114,6 +146,13 @@ impl PhysicsHooks for PairFilter {
 }
 
 impl RapierEngine {
+    /// Integrate the robot's velocity-product forces as `coriolis` says (every multibody).
+    pub fn set_coriolis(&mut self, coriolis: Coriolis) {
+        if let Some(mb) = self.robot.multibody.and_then(|i| self.robot.multibodies.get_multibody_mut(i)) {
+            mb.set_explicit_coriolis(coriolis == Coriolis::Explicit);
+        }
+    }
+
     /// One timestep of `d` on rapier's pipeline: the MuJoCo engine's kinematics and actuation
     /// give the poses and actuator forces the tasks read, MuJoCo's fluid forces (Swimmer) act on
     /// rapier's bodies as generalized forces computed at the step's start, and rapier's state
@@ -131,7 +170,8 @@ impl RapierEngine {
         d.time += m.opt.timestep;
     }
 
-    /// The world of `model` with `substeps` solver substeps per timestep.
+    /// The world of `model` with `substeps` solver substeps per timestep (the velocity-product
+    /// forces as [`Coriolis::default`]; [`RapierEngine::set_coriolis`] changes that).
     pub fn new(model: &Model, substeps: usize) -> Result<RapierEngine, SimError> {
         if let Some(j) = model.joints.iter().find(|j| j.kind == JointKind::Free && model.links[j.link].parent != 0) {
             return Err(SimError::State(format!(
@@ -202,7 +242,7 @@ impl RapierEngine {
             params.static_contact_softness = s;
         }
         let g = model.opt.gravity;
-        Ok(RapierEngine {
+        let mut engine = RapierEngine {
             robot,
             params,
             pipeline: PhysicsPipeline::new(),
@@ -216,7 +256,9 @@ impl RapierEngine {
             force: vec![0.0; model.nv],
             qfrc_applied: vec![0.0; model.nv],
             collider_geom,
-        })
+        };
+        engine.set_coriolis(Coriolis::default());
+        Ok(engine)
     }
 }
 

@@ -93,6 +93,7 @@ impl RapierEngine {
 #[cfg(test)]
 mod tests {
     use super::super::testing::{airborne_state, engine, robot};
+    use super::RapierEngine;
     use crate::derived::Derived;
     use nalgebra::Vector3;
 
@@ -130,6 +131,48 @@ mod tests {
             worst = worst.max((com(&mut d, &q) - predicted).norm());
         }
         assert!(worst < 1e-4, "centre of mass off its line by {worst:e} m");
+    }
+
+    /// With the velocity-product forces explicit ([`Coriolis::Explicit`], vendor patch 0001) one
+    /// rapier substep is the MuJoCo engine's Euler step: HalfCheetah in the air (no contact, every
+    /// joint inside its range, every dof moving, random controls) to 1e-10 in qpos and qvel
+    /// (measured 4e-13 and 4e-11); rapier's own semi-implicit step is 2.5e-4 and 2.5e-2 away.
+    /// Issue 44, item 2.
+    #[test]
+    fn explicit_coriolis_is_mujocos_euler_step() {
+        use super::super::Coriolis;
+        let m = robot("half_cheetah");
+        assert_eq!(m.opt.integrator, crate::model::Integrator::Euler);
+        let mut qpos = m.qpos0.clone();
+        qpos[1] += 5.0;
+        for j in m.joints.iter().filter(|j| j.limited) {
+            qpos[j.qpos_adr] =
+                0.5 * (j.range[0] + j.range[1]) + 0.2 * (j.range[1] - j.range[0]) * (j.qpos_adr as f64).sin();
+        }
+        let qvel: Vec<f64> = (0..m.nv).map(|k| 2.0 * (1.3 * k as f64 + 0.4).cos()).collect();
+        let ctrl: Vec<f64> = (0..m.nu()).map(|k| 0.9 * (2.1 * k as f64).sin()).collect();
+        let mut d = crate::Data::new(&m);
+        crate::mujoco::set_state(&m, &mut d, &qpos, &qvel).expect("state");
+        d.ctrl.copy_from_slice(&ctrl);
+        crate::mujoco::step(&m, &mut d);
+        assert_eq!(d.efc.n, 0, "no constraint row in the air");
+        let error = |coriolis| {
+            let mut r = RapierEngine::new(&m, 1).expect("rapier engine");
+            r.set_coriolis(coriolis);
+            r.set_state(&m, &qpos, &qvel);
+            r.step(&m, &ctrl);
+            let (mut q, mut v) = (qpos.clone(), qvel.clone());
+            r.state(&m, &mut q, &mut v);
+            let dq = q.iter().zip(&d.qpos).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let dv = v.iter().zip(&d.qvel).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            (dq, dv)
+        };
+        let (dq, dv) = error(Coriolis::Explicit);
+        eprintln!("explicit: qpos {dq:.2e}, qvel {dv:.2e} from the MuJoCo engine");
+        assert!(dq < 1e-10 && dv < 1e-10, "explicit: qpos {dq:e}, qvel {dv:e} from the MuJoCo engine");
+        let (dq, dv) = error(Coriolis::Implicit);
+        eprintln!("rapier's semi-implicit step: qpos {dq:.2e}, qvel {dv:.2e} from the MuJoCo engine");
+        assert!(dv > 1e-6, "the default is rapier's own step");
     }
 
     /// A violated joint limit pushes the joint out with real velocity, as MuJoCo's reference
