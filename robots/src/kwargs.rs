@@ -120,11 +120,11 @@ impl<'a> Kwargs<'a> {
         };
         self.used.insert("rapier_substeps".into());
         let rapier_coriolis = match self.string("rapier_coriolis")? {
-            None => None,
+            None => sim::Coriolis::default(),
             Some(_) if physics != sim::Physics::Rapier => {
                 return Err(self.err("rapier_coriolis", "only with \"physics\": \"rapier\""));
             }
-            Some(s) => Some(s.parse().map_err(|msg: String| self.err("rapier_coriolis", msg))?),
+            Some(s) => s.parse().map_err(|msg: String| self.err("rapier_coriolis", msg))?,
         };
         Ok(sim::EngineOptions { physics, rapier_substeps, rapier_coriolis })
     }

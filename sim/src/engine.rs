@@ -43,12 +43,12 @@ impl std::str::FromStr for Physics {
 
 /// The engine a simulation is built with: which physics, and rapier's substeps per timestep
 /// (`None`: the measured default for the model's integrator, [`default_substeps`]) and its
-/// integration of the velocity-product forces (`None`: [`Coriolis::Explicit`]).
+/// integration of the velocity-product forces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct EngineOptions {
     pub physics: Physics,
     pub rapier_substeps: Option<usize>,
-    pub rapier_coriolis: Option<Coriolis>,
+    pub rapier_coriolis: Coriolis,
 }
 
 /// The engine of one simulation. Cloning gives an independent copy of its state.
@@ -71,7 +71,7 @@ impl Engine {
             Physics::Rapier => {
                 let n = options.rapier_substeps.unwrap_or_else(|| default_substeps(model));
                 let mut world = Box::new(RapierEngine::new(model, n)?);
-                world.set_coriolis(options.rapier_coriolis.unwrap_or_default());
+                world.set_coriolis(options.rapier_coriolis);
                 Engine::Rapier { initial: world.clone(), world }
             }
         })

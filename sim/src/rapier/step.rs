@@ -172,7 +172,7 @@ mod tests {
         assert!(dq < 1e-10 && dv < 1e-10, "explicit: qpos {dq:e}, qvel {dv:e} from the MuJoCo engine");
         let (dq, dv) = error(Coriolis::Implicit);
         eprintln!("rapier's semi-implicit step: qpos {dq:.2e}, qvel {dv:.2e} from the MuJoCo engine");
-        assert!(dv > 1e-6, "the default is rapier's own step");
+        assert!(dv > 1e-6, "rapier's own step is not MuJoCo's Euler step: qvel {dv:e}");
     }
 
     /// A violated joint limit pushes the joint out with real velocity, as MuJoCo's reference
