@@ -29,23 +29,27 @@ fn report(id: &str, extra: serde_json::Value) -> Fidelity {
     f
 }
 
-/// Per id, with the default substeps, the soft limits and contacts mapped from solref/solimp,
-/// rapier's soft constraints without their stabilization pass and the velocity-product forces
-/// explicit (vendor patch 0001; 2026-12-24, AMD EPYC Zen 3): next_qpos max-error median and p95
-/// over all lines, the median over constraint-free lines, and next_qvel RMS/std. Issue 15's
-/// targets for the tasks with contacts: median <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-4,
-/// RMS/std <= 0.1.
+/// Per id, with the robot's rapier settings (its sidecar's `[rapier]` table: substeps and
+/// position integration, chosen on the replay grid, docs/measurements.md 2026-12-24), the soft
+/// limits and contacts mapped from solref/solimp, rapier's soft constraints without their
+/// stabilization pass and the velocity-product forces explicit (vendor patches 0001-0002;
+/// 2026-12-24, AMD EPYC Zen 3): next_qpos max-error median and p95 over all lines, the median
+/// over constraint-free lines, and next_qvel RMS/std. Issue 15's targets for the tasks with
+/// contacts: median <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-4, RMS/std <= 0.1.
 const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
-    ("InvertedPendulum-v4", 7.63e-4, 8.94e-3, 1.76e-4, 0.0725),
-    ("Hopper-v4", 2.41e-4, 3.49e-3, 5.08e-5, 0.0821),
-    ("Walker2d-v4", 4.02e-3, 4.38e-2, 2.85e-4, 0.139),
-    // Constraint-free: MuJoCo's Euler to round-off (3.4e-3 with rapier's semi-implicit Coriolis).
-    ("HalfCheetah-v4", 7.16e-3, 5.13e-2, 3.53e-11, 0.141),
-    // Fluid forces from MuJoCo's model, held over the timestep's 16 rapier substeps.
-    ("Swimmer-v4", 4.13e-4, 1.83e-3, 4.08e-4, 0.0139),
-    // Free roots: rapier's free root at the torso's centre of mass.
-    ("Ant-v4", 2.33e-2, 4.07e-2, 2.92e-3, 0.200),
-    ("Humanoid-v4", 8.52e-3, 6.22e-2, 4.49e-4, 0.185),
+    // 8 substeps, trapezoid.
+    ("InvertedPendulum-v4", 9.92e-05, 8.52e-03, 3.37e-05, 0.0731),
+    // 1 substep, trapezoid (16 Euler substeps before: 2.4e-4, 3.5e-3, 5.1e-5, 0.082).
+    ("Hopper-v4", 1.94e-04, 3.19e-03, 4.02e-06, 0.0756),
+    ("Walker2d-v4", 3.29e-03, 4.07e-02, 1.43e-04, 0.136),
+    // 1 substep, Euler positions: constraint-free, MuJoCo's Euler to round-off (3.4e-3 with
+    // rapier's semi-implicit Coriolis).
+    ("HalfCheetah-v4", 7.16e-03, 5.13e-02, 3.53e-11, 0.141),
+    // 4 substeps, trapezoid; fluid forces from MuJoCo's model, held over the timestep.
+    ("Swimmer-v4", 1.96e-04, 1.43e-03, 1.89e-04, 0.0137),
+    // Free roots: rapier's free root at the torso's centre of mass. 4 and 16 substeps, trapezoid.
+    ("Ant-v4", 2.37e-02, 4.29e-02, 2.85e-03, 0.199),
+    ("Humanoid-v4", 8.44e-03, 6.20e-02, 4.32e-04, 0.185),
 ];
 
 /// Each id within 2x its measured figures (the errors are deterministic; 2x leaves room for a
@@ -84,8 +88,8 @@ fn hopper_meets_the_one_step_targets() {
 }
 
 /// Ant's observation with contact forces (`use_contact_forces`) on rapier: cfrc_ext comes from
-/// rapier's contact impulses, on the bodies MuJoCo has them on. Measured 2026-12-18 on the
-/// committed trace (40,320 entries): 1,932 non-zero in both, 108 in MuJoCo's only, 1,308 in
+/// rapier's contact impulses, on the bodies MuJoCo has them on. Measured 2026-12-24 on the
+/// committed trace (40,320 entries): 1,932 non-zero in both, 108 in MuJoCo's only, 1,296 in
 /// rapier's only (rapier's feet touch down in more lines); cosine similarity 0.67.
 #[test]
 fn ant_contact_forces_come_from_rapier_contacts() {
@@ -127,15 +131,25 @@ fn half_cheetah_is_mujocos_euler_where_nothing_touches() {
     assert!(implicit.free_qpos_err_median > 1e-4, "{implicit:?}");
 }
 
-/// `rapier_substeps` reaches the engine: one substep instead of RK4's default 16 moves Hopper's
-/// constraint-free lines away from MuJoCo's RK4 (measured 8e-4 at 1 substep, 5e-5 at 16).
+/// `rapier_substeps` and `rapier_positions` reach the engine, and the trapezoid rule (vendor
+/// patch 0002) is what lets Hopper drop from 16 substeps to 1: its constraint-free median is
+/// 4.0e-06 by default (1 substep, trapezoid), 8.1e-04 with Euler positions at 1 substep and 5.1e-05 at 16.
 #[test]
-fn substeps_are_a_parameter() {
-    let one = report("Hopper-v4", json!({"rapier_substeps": 1}));
-    assert!(one.free_qpos_err_median > 4e-4, "{one:?}");
+fn substeps_and_positions_are_parameters() {
+    let default = report("Hopper-v4", json!({}));
+    let euler_one = report("Hopper-v4", json!({"rapier_substeps": 1, "rapier_positions": "euler"}));
+    let euler_sixteen = report("Hopper-v4", json!({"rapier_substeps": 16, "rapier_positions": "euler"}));
+    assert!(default.free_qpos_err_median < 1e-5, "{default:?}");
+    assert!(euler_one.free_qpos_err_median > 4e-4, "{euler_one:?}");
+    assert!(
+        euler_sixteen.free_qpos_err_median > 5.0 * default.free_qpos_err_median
+            && euler_sixteen.free_qpos_err_median < euler_one.free_qpos_err_median / 8.0,
+        "{euler_sixteen:?}"
+    );
 }
 
-/// A physics that does not exist, and substeps without rapier, are errors naming the keyword.
+/// A physics that does not exist, and rapier's settings without rapier or with a value that
+/// does not exist, are errors naming the keyword.
 #[test]
 fn bad_physics_choices_are_errors() {
     let err = |id: &str, k: serde_json::Value| robots::make(id, &kwargs(k)).err().expect("refused").to_string();
@@ -149,6 +163,10 @@ fn bad_physics_choices_are_errors() {
     assert!(e.contains("'rapier_coriolis'") && e.contains("rapier"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_coriolis": "semi"}));
     assert!(e.contains("'rapier_coriolis'") && e.contains("explicit, implicit"), "{e}");
+    let e = err("Hopper-v4", json!({"rapier_positions": "trapezoid"}));
+    assert!(e.contains("'rapier_positions'") && e.contains("rapier"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_positions": "rk4"}));
+    assert!(e.contains("'rapier_positions'") && e.contains("euler, trapezoid"), "{e}");
 }
 
 /// An env on rapier is a full env: reset is seeded, a clone steps as the original does (its

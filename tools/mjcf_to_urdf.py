@@ -20,6 +20,15 @@ from common import ROBOT_FILES, make, version_text as versions
 
 JNT = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
 
+# How the rapier engine steps each robot (substeps per timestep, position integration): not
+# MuJoCo's, but chosen per robot on the replay grid of the committed traces (docs/measurements.md,
+# 2026-12-24, "rapier substeps and positions"), and kept here so a regenerated sidecar keeps it.
+RAPIER = {
+    "hopper": (1, "trapezoid"), "walker2d": (1, "trapezoid"), "walker2d_v5": (1, "trapezoid"),
+    "swimmer": (4, "trapezoid"), "inverted_pendulum": (8, "trapezoid"), "ant": (4, "trapezoid"),
+    "humanoid": (16, "trapezoid"), "half_cheetah": (1, "euler"),
+}
+
 
 def r(x):
     return repr(float(x))
@@ -155,6 +164,7 @@ def main():
          "# [[actuator]]: motors in MuJoCo's actuator order (the action's order); [[geom]]: contact",
          "# parameters per collision geom of the URDF (by name); [[ground]]: world planes.",
          "# solref = (timeconst, dampratio), solimp = (dmin, dmax, width, midpoint, power) as in MuJoCo.",
+         "# [rapier]: how the rapier engine steps it (not MuJoCo's; tools/mjcf_to_urdf.py's RAPIER).",
          "", "[option]",
          f"timestep = {r(o.timestep)}", f'integrator = "{integ}"',
          f"frame_skip = {u.frame_skip}", f"gravity = {toml_list(o.gravity)}",
@@ -162,6 +172,9 @@ def main():
          f'cone = "{"pyramidal" if o.cone == 0 else "elliptic"}"', f"impratio = {r(o.impratio)}",
          f"iterations = {o.iterations}", f"tolerance = {r(o.tolerance)}",
          f'solver = "{ {0: "pgs", 1: "cg", 2: "newton"}[int(o.solver)] }"', ""]
+    if robot in RAPIER:
+        substeps, positions = RAPIER[robot]
+        t += ["[rapier]", f"substeps = {substeps}", f'positions = "{positions}"', ""]
     for j in range(m.njnt):
         d = m.jnt_dofadr[j]
         t += ["[[joint]]", f'name = "{jnt_name(j)}"', f'type = "{JNT[m.jnt_type[j]]}"',

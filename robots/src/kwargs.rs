@@ -105,7 +105,9 @@ impl<'a> Kwargs<'a> {
     /// The engine that steps the env, which every env takes: `physics` ("mujoco", the default, or
     /// "rapier") and, with rapier, `rapier_substeps` (solver substeps per timestep; default by
     /// the model's integrator, `sim::rapier::default_substeps`) and `rapier_coriolis`
-    /// ("explicit", the default, or "implicit", rapier's own: `sim::rapier::Coriolis`).
+    /// ("explicit", the default, or "implicit", rapier's own: `sim::rapier::Coriolis`) and
+    /// `rapier_positions` ("euler" or "trapezoid"; default by the model's integrator,
+    /// `sim::rapier::default_positions`).
     pub fn engine_options(&mut self) -> Result<sim::EngineOptions, EnvError> {
         let physics = match self.string("physics")? {
             None => sim::Physics::Mujoco,
@@ -126,7 +128,14 @@ impl<'a> Kwargs<'a> {
             }
             Some(s) => s.parse().map_err(|msg: String| self.err("rapier_coriolis", msg))?,
         };
-        Ok(sim::EngineOptions { physics, rapier_substeps, rapier_coriolis })
+        let rapier_positions = match self.string("rapier_positions")? {
+            None => None,
+            Some(_) if physics != sim::Physics::Rapier => {
+                return Err(self.err("rapier_positions", "only with \"physics\": \"rapier\""));
+            }
+            Some(s) => Some(s.parse().map_err(|msg: String| self.err("rapier_positions", msg))?),
+        };
+        Ok(sim::EngineOptions { physics, rapier_substeps, rapier_coriolis, rapier_positions })
     }
     /// The keys every env reads last, `render_mode` (no effect here) and the engine options
     /// ([`Kwargs::engine_options`]), then [`Kwargs::finish`]. Returns the engine options.

@@ -16,6 +16,10 @@
 //! rapier engine integrates the velocity-product forces explicitly by default (issue 44): the
 //! cases with `"rapier_coriolis": "implicit"` are the earlier rapier hashes, unchanged (the
 //! patch leaves rapier's own integration bit for bit), and the default's were generated then.
+//! With patch 0002 (trapezoid positions) the robots got their own rapier substeps and position
+//! integration (their sidecars' `[rapier]` tables): the upstream cases now say their substeps
+//! and Euler positions and keep their hashes; the defaults' were generated then (HalfCheetah's,
+//! whose settings did not change, kept its own).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -149,34 +153,90 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Ant-v5", r#"{}"#, 0x0ebd46bd8b83f789),
     ("Humanoid-v4", r#"{}"#, 0xcf5fcca1df32b4dc),
     ("Humanoid-v5", r#"{}"#, 0x8324a869392bb776),
-    ("Hopper-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xbf52d535b41c5d29),
-    ("Hopper-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x179387992de15c89),
-    ("Walker2d-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xfcaaf1719cd56aa2),
-    ("Walker2d-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x32fe3937ba7e6688),
-    ("InvertedPendulum-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x46a78798305d135c),
-    ("InvertedPendulum-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x11c6155a05edda63),
-    ("Swimmer-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xe089ec02bb49ddb9),
-    ("Swimmer-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x8c558999cea23d2f),
-    ("HalfCheetah-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xd1cc618cff799190),
-    ("HalfCheetah-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x2e1f66c5eb64b5ee),
-    ("Ant-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xc228920d82553bce),
-    ("Ant-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x91c1bf09daf1ecc7),
-    ("Humanoid-v4", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0x92670dfcf5be10fd),
-    ("Humanoid-v5", r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#, 0xc9d276ab53f5d9a8),
-    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0x0d4c6a0e76e5785a),
-    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x1c5afc521591ecda),
-    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0xb865fd8796bfb47f),
-    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0xb993e3d93ef845e2),
-    ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0x9054726551f2eb88),
-    ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0x515a14ef627b5247),
-    ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0x492eaf6e7c5cedd1),
-    ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0xef203fa5b907a5c3),
+    (
+        "Hopper-v4",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0xbf52d535b41c5d29,
+    ),
+    (
+        "Hopper-v5",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0x179387992de15c89,
+    ),
+    (
+        "Walker2d-v4",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0xfcaaf1719cd56aa2,
+    ),
+    (
+        "Walker2d-v5",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0x32fe3937ba7e6688,
+    ),
+    (
+        "InvertedPendulum-v4",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0x46a78798305d135c,
+    ),
+    (
+        "InvertedPendulum-v5",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0x11c6155a05edda63,
+    ),
+    (
+        "Swimmer-v4",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0xe089ec02bb49ddb9,
+    ),
+    (
+        "Swimmer-v5",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0x8c558999cea23d2f,
+    ),
+    (
+        "HalfCheetah-v4",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler"}"#,
+        0xd1cc618cff799190,
+    ),
+    (
+        "HalfCheetah-v5",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler"}"#,
+        0x2e1f66c5eb64b5ee,
+    ),
+    (
+        "Ant-v4",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0xc228920d82553bce,
+    ),
+    (
+        "Ant-v5",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0x91c1bf09daf1ecc7,
+    ),
+    (
+        "Humanoid-v4",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0x92670dfcf5be10fd,
+    ),
+    (
+        "Humanoid-v5",
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        0xc9d276ab53f5d9a8,
+    ),
+    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0x9e6bbc30eb2e6eee),
+    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x3f9db99e9932711c),
+    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0x532bcd5b0560044c),
+    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0xd5c2f893c9e9fe1e),
+    ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0xae62c3e58f04c477),
+    ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0xc8657616e5d354e0),
+    ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0x86a2ba0fc67dff96),
+    ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0x265d292e04e467aa),
     ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x6e41893e5121e3e5),
     ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0xe13c7e52e9b9c3eb),
-    ("Ant-v4", r#"{"physics": "rapier"}"#, 0xa5200f0453e86d43),
-    ("Ant-v5", r#"{"physics": "rapier"}"#, 0x68874ec224b6f3bc),
-    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x559cfd3bc8951a8a),
-    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0xeb21cd6306323627),
+    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x21a815d709d02741),
+    ("Ant-v5", r#"{"physics": "rapier"}"#, 0x5489e5f1b676dc4a),
+    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x74c66df2749fcec6),
+    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0xfd7bdd44c890dcf3),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0x128a3954245115e5),
     ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x8697e90bd3cadcb4),
     ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xb7fee81ca586fbde),
@@ -226,10 +286,21 @@ fn print_golden_hashes() {
     }
 }
 
+/// rapier's own integration, unpatched in effect (vendor patches 0001-0002 switched off): the
+/// semi-implicit velocity-product forces and Euler positions, with the substeps the engine
+/// took by default before the robots had their own (16 for RK4, 1 for MuJoCo's Euler).
+fn upstream_rapier(id: &str) -> &'static str {
+    if id.starts_with("HalfCheetah") {
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler"}"#
+    } else {
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#
+    }
+}
+
 /// The cases [`GOLDEN`] covers: every id by default and on rapier, and the keyword variants.
 fn cases() -> Vec<(&'static str, &'static str)> {
     let mut c: Vec<(&str, &str)> = robots::ENV_IDS.iter().map(|&id| (id, "{}")).collect();
-    c.extend(robots::ENV_IDS.iter().map(|&id| (id, r#"{"physics": "rapier", "rapier_coriolis": "implicit"}"#)));
+    c.extend(robots::ENV_IDS.iter().map(|&id| (id, upstream_rapier(id))));
     c.extend(robots::ENV_IDS.iter().map(|&id| (id, r#"{"physics": "rapier"}"#)));
     c.push(("Ant-v4", r#"{"use_contact_forces": true}"#));
     c.push(("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#));

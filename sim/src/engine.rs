@@ -5,7 +5,7 @@
 use crate::data::Data;
 use crate::derived::{self, Derived};
 use crate::model::Model;
-use crate::rapier::{default_substeps, Coriolis, RapierEngine};
+use crate::rapier::{default_positions, default_substeps, Coriolis, Positions, RapierEngine};
 use crate::SimError;
 
 /// Which engine steps a simulation (the env keyword parameter `physics`).
@@ -42,13 +42,15 @@ impl std::str::FromStr for Physics {
 }
 
 /// The engine a simulation is built with: which physics, and rapier's substeps per timestep
-/// (`None`: the measured default for the model's integrator, [`default_substeps`]) and its
-/// integration of the velocity-product forces.
+/// (`None`: the measured default for the model's integrator, [`default_substeps`]), its
+/// integration of the velocity-product forces and of the positions (`None`:
+/// [`default_positions`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct EngineOptions {
     pub physics: Physics,
     pub rapier_substeps: Option<usize>,
     pub rapier_coriolis: Coriolis,
+    pub rapier_positions: Option<Positions>,
 }
 
 /// The engine of one simulation. Cloning gives an independent copy of its state.
@@ -72,6 +74,7 @@ impl Engine {
                 let n = options.rapier_substeps.unwrap_or_else(|| default_substeps(model));
                 let mut world = Box::new(RapierEngine::new(model, n)?);
                 world.set_coriolis(options.rapier_coriolis);
+                world.set_positions(options.rapier_positions.unwrap_or_else(|| default_positions(model)));
                 Engine::Rapier { initial: world.clone(), world }
             }
         })

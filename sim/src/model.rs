@@ -47,6 +47,14 @@ pub struct Options {
     pub solver: Solver,
 }
 
+/// How the rapier engine steps this model unless the env's keywords say otherwise (the sidecar's
+/// `[rapier]` table); `None`: the integrator's default (`sim::rapier::default_substeps`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RapierDefaults {
+    pub substeps: Option<usize>,
+    pub positions: Option<crate::rapier::Positions>,
+}
+
 /// Joint kinds, as MuJoCo's `mjtJoint` (ball is not used by these robots).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JointKind {
@@ -193,6 +201,7 @@ pub struct GeomPair {
 pub struct Model {
     pub name: String,
     pub opt: Options,
+    pub rapier: RapierDefaults,
     /// The env's default number of physics steps per env step.
     pub frame_skip: usize,
     pub links: Vec<Link>,

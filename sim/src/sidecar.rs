@@ -18,6 +18,19 @@ pub struct Sidecar {
     pub geom: Vec<GeomSpec>,
     #[serde(default)]
     pub ground: Vec<GeomSpec>,
+    #[serde(default)]
+    pub rapier: RapierSpec,
+}
+
+/// How the rapier engine steps the model when the env's keywords do not say: its substeps per
+/// timestep and its position integration ("euler" or "trapezoid"), chosen per robot on the
+/// replay grid of the committed traces (docs/measurements.md). Either may be left out: then the
+/// integrator's default (`sim::rapier::default_substeps`).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RapierSpec {
+    pub substeps: Option<usize>,
+    pub positions: Option<String>,
 }
 
 /// Physics options, as MuJoCo's `<option>` plus the env's default frame skip.

@@ -235,3 +235,29 @@ fn sidecar_solver_is_read_and_checked() {
     let e = sim::compile::urdf_str(&urdf, &side("solver = \"gauss\"\n"), "test").unwrap_err().to_string();
     assert!(e.contains("option.solver") && e.contains("gauss"), "{e}");
 }
+
+/// The sidecar's `[rapier]` table gives the rapier engine's defaults for the robot: read when
+/// present, absent otherwise (the integrator's default then), and a value that does not exist
+/// is an error naming the field.
+#[test]
+fn sidecar_rapier_table_is_read_and_checked() {
+    let body = format!(
+        "<joint name=\"root\" type=\"floating\"><parent link=\"world\"/><child link=\"ball\"/><origin xyz=\"0 0 1\" rpy=\"0 0 0\"/></joint>{}",
+        link("ball", 1.0, [0.0; 3], [0.1, 0.1, 0.1])
+    );
+    let urdf = format!("<robot name=\"t\"><link name=\"world\"/>{body}</robot>");
+    let side = |rapier: &str| format!("{HEADER}\n{rapier}\n{}", joint("root", "free", ""));
+    let m = sim::compile::urdf_str(&urdf, &side(""), "test").unwrap();
+    assert!(m.rapier.substeps.is_none() && m.rapier.positions.is_none());
+    assert_eq!(sim::rapier::default_substeps(&m), 16, "RK4's default without the table");
+    assert_eq!(sim::rapier::default_positions(&m), sim::Positions::Euler);
+    let m = sim::compile::urdf_str(&urdf, &side("[rapier]\nsubsteps = 2\npositions = \"trapezoid\""), "test").unwrap();
+    assert_eq!(sim::rapier::default_substeps(&m), 2);
+    assert_eq!(sim::rapier::default_positions(&m), sim::Positions::Trapezoid);
+    let e = sim::compile::urdf_str(&urdf, &side("[rapier]\nsubsteps = 0"), "test").unwrap_err().to_string();
+    assert!(e.contains("rapier.substeps"), "{e}");
+    let e = sim::compile::urdf_str(&urdf, &side("[rapier]\npositions = \"rk4\""), "test").unwrap_err().to_string();
+    assert!(e.contains("rapier.positions") && e.contains("rk4"), "{e}");
+    let e = sim::compile::urdf_str(&urdf, &side("[rapier]\nsubstep = 2"), "test").unwrap_err().to_string();
+    assert!(e.contains("substep"), "{e}");
+}

@@ -82,6 +82,7 @@ fn compile(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Result<Model, 
     let mut model = Model {
         name: robot.name.clone(),
         opt,
+        rapier: rapier_defaults(&side, at)?,
         frame_skip: side.option.frame_skip,
         links: b.links,
         bodies: b.bodies,
@@ -156,6 +157,19 @@ fn options(side: &Sidecar, at: Origin) -> Result<Options, SimError> {
         tolerance: o.tolerance,
         solver,
     })
+}
+
+/// The sidecar's `[rapier]` table, checked.
+fn rapier_defaults(side: &Sidecar, at: Origin) -> Result<crate::model::RapierDefaults, SimError> {
+    let r = &side.rapier;
+    if r.substeps == Some(0) {
+        return Err(at.sidecar("rapier.substeps must be at least 1".into()));
+    }
+    let positions = match &r.positions {
+        None => None,
+        Some(p) => Some(p.parse().map_err(|msg: String| at.sidecar(format!("rapier.positions: {msg}")))?),
+    };
+    Ok(crate::model::RapierDefaults { substeps: r.substeps, positions })
 }
 
 /// The URDF's link tree: each link's parent joint, and MuJoCo's body order (world first, then

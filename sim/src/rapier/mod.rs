@@ -41,17 +41,17 @@ pub use bridge::RapierRobot;
 use softness::contact_softness;
 pub use softness::softness;
 
-/// Substeps per timestep that bring rapier closest to the model's own integrator on the
-/// committed traces (`cargo test --release --test rapier_engine -- --nocapture`; the figures:
-/// docs/measurements.md, "The rapier engine's settings"): MuJoCo's Euler with implicit damping
-/// is one implicit step, which one rapier substep (its damping implicit too) reproduces, and
-/// more substeps move towards the continuous solution and away from it; RK4 is near the
+/// Substeps per timestep: the model's own (its sidecar's `[rapier]` table, chosen per robot on
+/// the replay grid, docs/measurements.md), else those that bring rapier's Euler positions
+/// closest to the model's integrator on the committed traces: MuJoCo's Euler with implicit
+/// damping is one implicit step, which one rapier substep (its damping implicit too) reproduces,
+/// and more substeps move towards the continuous solution and away from it; RK4 is near the
 /// continuous solution, which more substeps approach.
 pub fn default_substeps(model: &Model) -> usize {
-    match model.opt.integrator {
+    model.rapier.substeps.unwrap_or(match model.opt.integrator {
         crate::model::Integrator::Euler => 1,
         crate::model::Integrator::Rk4 => 16,
-    }
+    })
 }
 
 /// How the multibody integrates its velocity-product forces (Coriolis, centrifugal,
@@ -84,6 +84,41 @@ impl std::str::FromStr for Coriolis {
             _ => Err(format!("unknown Coriolis integration '{s}' (expected one of {})", Coriolis::NAMES.join(", "))),
         }
     }
+}
+
+/// How each substep moves the generalized coordinates: with the substep's end velocities
+/// (rapier's own, semi-implicit Euler, which is MuJoCo's Euler step) or with the mean of its
+/// start and end velocities (vendor patch 0002, `Multibody::set_trapezoid_positions`): second
+/// order, so the RK4 tasks reach MuJoCo's positions with far fewer substeps. `None` in
+/// [`crate::EngineOptions`] takes [`default_positions`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Positions {
+    /// `q += h v_end` per substep.
+    Euler,
+    /// `q += h (v_start + v_end) / 2` per substep.
+    Trapezoid,
+}
+
+impl Positions {
+    /// The names the keyword parameter takes.
+    pub const NAMES: [&'static str; 2] = ["euler", "trapezoid"];
+}
+
+impl std::str::FromStr for Positions {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "euler" => Ok(Positions::Euler),
+            "trapezoid" => Ok(Positions::Trapezoid),
+            _ => Err(format!("unknown position integration '{s}' (expected one of {})", Positions::NAMES.join(", "))),
+        }
+    }
+}
+
+/// The position integration that goes with [`default_substeps`]: the model's own (its
+/// sidecar's `[rapier]` table), else rapier's, which is MuJoCo's Euler step.
+pub fn default_positions(model: &Model) -> Positions {
+    model.rapier.positions.unwrap_or(Positions::Euler)
 }
 
 /// One robot in its own rapier world.
@@ -153,6 +188,13 @@ impl RapierEngine {
         }
     }
 
+    /// Move the robot's coordinates as `positions` says (every multibody).
+    pub fn set_positions(&mut self, positions: Positions) {
+        if let Some(mb) = self.robot.multibody.and_then(|i| self.robot.multibodies.get_multibody_mut(i)) {
+            mb.set_trapezoid_positions(positions == Positions::Trapezoid);
+        }
+    }
+
     /// One timestep of `d` on rapier's pipeline: the MuJoCo engine's kinematics and actuation
     /// give the poses and actuator forces the tasks read, MuJoCo's fluid forces (Swimmer) act on
     /// rapier's bodies as generalized forces computed at the step's start, and rapier's state
@@ -171,7 +213,8 @@ impl RapierEngine {
     }
 
     /// The world of `model` with `substeps` solver substeps per timestep (the velocity-product
-    /// forces as [`Coriolis::default`]; [`RapierEngine::set_coriolis`] changes that).
+    /// forces as [`Coriolis::default`], the positions as [`default_positions`];
+    /// [`RapierEngine::set_coriolis`] and [`RapierEngine::set_positions`] change them).
     pub fn new(model: &Model, substeps: usize) -> Result<RapierEngine, SimError> {
         if let Some(j) = model.joints.iter().find(|j| j.kind == JointKind::Free && model.links[j.link].parent != 0) {
             return Err(SimError::State(format!(
@@ -258,6 +301,7 @@ impl RapierEngine {
             collider_geom,
         };
         engine.set_coriolis(Coriolis::default());
+        engine.set_positions(default_positions(model));
         Ok(engine)
     }
 }
