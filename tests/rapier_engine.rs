@@ -131,6 +131,24 @@ fn half_cheetah_is_mujocos_euler_where_nothing_touches() {
     assert!(implicit.free_qpos_err_median > 1e-4, "{implicit:?}");
 }
 
+/// The constraint model's share of the error (issue 44, item 3's diagnostic): with the MuJoCo
+/// engine's constraint forces at each step's start in place of rapier's limits and contacts
+/// (`"rapier_constraints": "mujoco"`), HalfCheetah (MuJoCo's Euler, which holds them over the
+/// step too) replays real MuJoCo's trace to round-off on every line (measured median 1.3e-11,
+/// p95 7.5e-11), where rapier's own constraints leave 7.2e-3; Hopper's median falls from 1.9e-4
+/// to 7.5e-6 (RK4 re-evaluates the forces within the step, the diagnostic holds them).
+#[test]
+fn mujocos_constraint_forces_leave_only_the_integration_error() {
+    let cheetah = report("HalfCheetah-v4", json!({"rapier_constraints": "mujoco"}));
+    assert!(cheetah.qpos_err_p95 <= 1e-9 && cheetah.qvel_norm_rms <= 1e-6, "{cheetah:?}");
+    let hopper = report("Hopper-v4", json!({"rapier_constraints": "mujoco"}));
+    let own = report("Hopper-v4", json!({}));
+    assert!(
+        hopper.qpos_err_median <= 2.0 * 7.5e-6 && hopper.qpos_err_median < own.qpos_err_median / 10.0,
+        "{hopper:?}"
+    );
+}
+
 /// `rapier_substeps` and `rapier_positions` reach the engine, and the trapezoid rule (vendor
 /// patch 0002) is what lets Hopper drop from 16 substeps to 1: its constraint-free median is
 /// 4.0e-06 by default (1 substep, trapezoid), 8.1e-04 with Euler positions at 1 substep and 5.1e-05 at 16.
@@ -167,6 +185,10 @@ fn bad_physics_choices_are_errors() {
     assert!(e.contains("'rapier_positions'") && e.contains("rapier"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_positions": "rk4"}));
     assert!(e.contains("'rapier_positions'") && e.contains("euler, trapezoid"), "{e}");
+    let e = err("Hopper-v4", json!({"rapier_constraints": "mujoco"}));
+    assert!(e.contains("'rapier_constraints'") && e.contains("rapier"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_constraints": "bullet"}));
+    assert!(e.contains("'rapier_constraints'") && e.contains("rapier, mujoco"), "{e}");
 }
 
 /// An env on rapier is a full env: reset is seeded, a clone steps as the original does (its

@@ -107,7 +107,8 @@ impl<'a> Kwargs<'a> {
     /// the model's integrator, `sim::rapier::default_substeps`) and `rapier_coriolis`
     /// ("explicit", the default, or "implicit", rapier's own: `sim::rapier::Coriolis`) and
     /// `rapier_positions` ("euler" or "trapezoid"; default by the model's integrator,
-    /// `sim::rapier::default_positions`).
+    /// `sim::rapier::default_positions`) and `rapier_constraints` ("rapier", the default, or
+    /// "mujoco": the MuJoCo engine's constraint forces, a diagnostic, `sim::rapier::Constraints`).
     pub fn engine_options(&mut self) -> Result<sim::EngineOptions, EnvError> {
         let physics = match self.string("physics")? {
             None => sim::Physics::Mujoco,
@@ -135,7 +136,14 @@ impl<'a> Kwargs<'a> {
             }
             Some(s) => Some(s.parse().map_err(|msg: String| self.err("rapier_positions", msg))?),
         };
-        Ok(sim::EngineOptions { physics, rapier_substeps, rapier_coriolis, rapier_positions })
+        let rapier_constraints = match self.string("rapier_constraints")? {
+            None => sim::Constraints::default(),
+            Some(_) if physics != sim::Physics::Rapier => {
+                return Err(self.err("rapier_constraints", "only with \"physics\": \"rapier\""));
+            }
+            Some(s) => s.parse().map_err(|msg: String| self.err("rapier_constraints", msg))?,
+        };
+        Ok(sim::EngineOptions { physics, rapier_substeps, rapier_coriolis, rapier_positions, rapier_constraints })
     }
     /// The keys every env reads last, `render_mode` (no effect here) and the engine options
     /// ([`Kwargs::engine_options`]), then [`Kwargs::finish`]. Returns the engine options.

@@ -32,12 +32,14 @@ use crate::SimError;
 use rapier3d_f64::prelude::*;
 
 pub mod bridge;
+mod constraints;
 mod contacts;
 mod softness;
 mod state;
 mod step;
 
 pub use bridge::RapierRobot;
+pub use constraints::Constraints;
 use softness::contact_softness;
 pub use softness::softness;
 
@@ -140,6 +142,9 @@ pub struct RapierEngine {
     pairs: PairFilter,
     /// MuJoCo geom of each collider (by the collider handle's index).
     collider_geom: Vec<usize>,
+    /// Whether the MuJoCo engine's constraint forces act instead of rapier's
+    /// ([`Constraints::Mujoco`], a diagnostic).
+    mujoco_constraints: bool,
 }
 
 /// The geom pairs MuJoCo's collision would test ([`Model::pairs`]: contype/conaffinity, the
@@ -150,6 +155,8 @@ pub struct RapierEngine {
 #[derive(Clone)]
 struct PairFilter {
     allowed: std::collections::HashSet<(ColliderHandle, ColliderHandle)>,
+    /// `false`: no pair touches ([`Constraints::Mujoco`]).
+    enabled: bool,
 }
 
 /// A copy of the world and its state; rapier's pipeline holds only per-step workspace, so the
@@ -170,13 +177,15 @@ impl Clone for RapierEngine {
             qfrc_applied: self.qfrc_applied.clone(),
             pairs: self.pairs.clone(),
             collider_geom: self.collider_geom.clone(),
+            mujoco_constraints: self.mujoco_constraints,
         }
     }
 }
 
 impl PhysicsHooks for PairFilter {
     fn filter_contact_pair(&self, ctx: &PairFilterContext) -> Option<SolverFlags> {
-        self.allowed.contains(&(ctx.collider1, ctx.collider2)).then_some(SolverFlags::COMPUTE_RIGID_IMPULSES)
+        (self.enabled && self.allowed.contains(&(ctx.collider1, ctx.collider2)))
+            .then_some(SolverFlags::COMPUTE_RIGID_IMPULSES)
     }
 }
 
@@ -198,7 +207,8 @@ impl RapierEngine {
     /// One timestep of `d` on rapier's pipeline: the MuJoCo engine's kinematics and actuation
     /// give the poses and actuator forces the tasks read, MuJoCo's fluid forces (Swimmer) act on
     /// rapier's bodies as generalized forces computed at the step's start, and rapier's state
-    /// comes back into `d`'s qpos and qvel.
+    /// comes back into `d`'s qpos and qvel. With [`Constraints::Mujoco`] the MuJoCo engine's
+    /// whole forward pass runs too, and its constraint forces join the generalized forces.
     pub fn step_data(&mut self, m: &Model, d: &mut crate::Data) {
         crate::kinematics::positions(m, d);
         crate::kinematics::velocities(m, d);
@@ -206,6 +216,12 @@ impl RapierEngine {
         self.qfrc_applied.copy_from_slice(&d.qfrc_applied);
         if m.opt.density > 0.0 || m.opt.viscosity > 0.0 {
             crate::mujoco::fluid::add_fluid_forces_to(m, d, &mut self.qfrc_applied);
+        }
+        if self.mujoco_constraints {
+            crate::mujoco::forward(m, d);
+            for (f, c) in self.qfrc_applied.iter_mut().zip(&d.qfrc_constraint) {
+                *f += c;
+            }
         }
         self.step(m, &d.ctrl);
         self.state(m, &mut d.qpos, &mut d.qvel);
@@ -251,6 +267,7 @@ impl RapierEngine {
                 .iter()
                 .flat_map(|p| [(handles[p.g1], handles[p.g2]), (handles[p.g2], handles[p.g1])])
                 .collect(),
+            enabled: true,
         };
         for h in robot.link_joint.iter().flatten() {
             if let Some((mb, id)) = robot.multibodies.get_mut(*h) {
@@ -299,6 +316,7 @@ impl RapierEngine {
             force: vec![0.0; model.nv],
             qfrc_applied: vec![0.0; model.nv],
             collider_geom,
+            mujoco_constraints: false,
         };
         engine.set_coriolis(Coriolis::default());
         engine.set_positions(default_positions(model));
