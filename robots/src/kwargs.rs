@@ -71,6 +71,11 @@ impl<'a> Kwargs<'a> {
         match self.map.get(key) {
             None => Ok(default),
             Some(Value::Array(a)) if a.len() == 2 => match (number(&a[0]), number(&a[1])) {
+                // An inverted range is refused: numpy's clip would silently give `high` everywhere
+                // (and Rust's clamp panics), a healthy range would hold nothing.
+                (Some(lo), Some(hi)) if lo > hi => {
+                    Err(self.err(key, format!("expected low <= high, got [{lo:e}, {hi:e}]")))
+                }
                 (Some(lo), Some(hi)) => Ok((lo, hi)),
                 _ => Err(self.err(key, format!("expected two numbers, got {}", Value::Array(a.clone())))),
             },

@@ -98,3 +98,25 @@ fn humanoid_falls_and_terminates() {
         assert!(steps < 1000, "a passive humanoid falls");
     }
 }
+
+/// An inverted range is an error naming its key, not a panic in the step's clip (found by the
+/// long fuzz of env_kwargs_structured: `contact_force_range: [0.0, -1.3e-308]` panicked in
+/// `f64::clamp`), and an empty range is allowed.
+#[test]
+fn an_inverted_range_is_refused_by_name() {
+    for (id, key) in
+        [("Ant-v4", "contact_force_range"), ("Humanoid-v5", "contact_cost_range"), ("Hopper-v4", "healthy_z_range")]
+    {
+        let kwargs = serde_json::json!({ key: [0.0, -1.296599556073064e-308], "use_contact_forces": true });
+        let mut k = kwargs.as_object().unwrap().clone();
+        if id != "Ant-v4" {
+            k.remove("use_contact_forces");
+        }
+        let e = robots::make(id, &k).err().unwrap_or_else(|| panic!("{id}: {key} inverted was accepted")).to_string();
+        assert!(e.contains(key) && e.contains("low <= high"), "{id}: {e}");
+    }
+    let k = serde_json::json!({"contact_force_range": [0.5, 0.5], "use_contact_forces": true});
+    let mut env = robots::make("Ant-v4", k.as_object().unwrap()).unwrap();
+    env.reset(Some(1));
+    env.step(&vec![0.0; env.action_dim()]).unwrap();
+}
