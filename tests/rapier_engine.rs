@@ -32,24 +32,27 @@ fn report(id: &str, extra: serde_json::Value) -> Fidelity {
 /// Per id, with the robot's rapier settings (its sidecar's `[rapier]` table: substeps and
 /// position integration, chosen on the replay grid, docs/measurements.md 2026-12-24), the soft
 /// limits and contacts mapped from solref/solimp, rapier's soft constraints without their
-/// stabilization pass and the velocity-product forces explicit (vendor patches 0001-0002;
+/// stabilization pass, the velocity-product forces explicit and MuJoCo's joint-limit rows (vendor
+/// patches 0001-0003;
 /// 2026-12-24, AMD EPYC Zen 3): next_qpos max-error median and p95 over all lines, the median
 /// over constraint-free lines, and next_qvel RMS/std. Issue 15's targets for the tasks with
 /// contacts: median <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-4, RMS/std <= 0.1.
 const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
     // 8 substeps, trapezoid.
-    ("InvertedPendulum-v4", 9.92e-05, 8.52e-03, 3.37e-05, 0.0731),
-    // 1 substep, trapezoid (16 Euler substeps before: 2.4e-4, 3.5e-3, 5.1e-5, 0.082).
-    ("Hopper-v4", 1.94e-04, 3.19e-03, 4.02e-06, 0.0756),
-    ("Walker2d-v4", 3.29e-03, 4.07e-02, 1.43e-04, 0.136),
+    ("InvertedPendulum-v4", 2.63e-05, 1.77e-03, 3.37e-05, 0.0382),
+    // 4 substeps, trapezoid (16 Euler substeps and rapier's soft limits before: 2.4e-4, 3.5e-3,
+    // 5.1e-5, 0.082).
+    ("Hopper-v4", 1.57e-04, 2.09e-03, 9.73e-07, 0.0669),
+    // 2 substeps, trapezoid.
+    ("Walker2d-v4", 8.65e-04, 1.53e-02, 7.26e-05, 0.0619),
     // 1 substep, Euler positions: constraint-free, MuJoCo's Euler to round-off (3.4e-3 with
     // rapier's semi-implicit Coriolis).
-    ("HalfCheetah-v4", 7.16e-03, 5.13e-02, 3.53e-11, 0.141),
+    ("HalfCheetah-v4", 6.87e-03, 5.10e-02, 3.53e-11, 0.139),
     // 4 substeps, trapezoid; fluid forces from MuJoCo's model, held over the timestep.
-    ("Swimmer-v4", 1.96e-04, 1.43e-03, 1.89e-04, 0.0137),
-    // Free roots: rapier's free root at the torso's centre of mass. 4 and 16 substeps, trapezoid.
-    ("Ant-v4", 2.37e-02, 4.29e-02, 2.85e-03, 0.199),
-    ("Humanoid-v4", 8.44e-03, 6.20e-02, 4.32e-04, 0.185),
+    ("Swimmer-v4", 1.96e-04, 1.36e-03, 1.89e-04, 0.013),
+    // Free roots: rapier's free root at the torso's centre of mass. 8 and 16 substeps, trapezoid.
+    ("Ant-v4", 6.30e-03, 2.67e-02, 2.84e-03, 0.192),
+    ("Humanoid-v4", 4.74e-03, 2.34e-02, 4.32e-04, 0.125),
 ];
 
 /// Each id within 2x its measured figures (the errors are deterministic; 2x leaves room for a
@@ -150,20 +153,35 @@ fn mujocos_constraint_forces_leave_only_the_integration_error() {
 }
 
 /// `rapier_substeps` and `rapier_positions` reach the engine, and the trapezoid rule (vendor
-/// patch 0002) is what lets Hopper drop from 16 substeps to 1: its constraint-free median is
-/// 4.0e-06 by default (1 substep, trapezoid), 8.1e-04 with Euler positions at 1 substep and 5.1e-05 at 16.
+/// patch 0002) is what lets Hopper drop from 16 substeps: its constraint-free median is 4.0e-6
+/// at 1 substep with trapezoid positions, 8.1e-4 with Euler positions at 1 and 5.1e-5 at 16.
 #[test]
 fn substeps_and_positions_are_parameters() {
-    let default = report("Hopper-v4", json!({}));
+    let trapezoid_one = report("Hopper-v4", json!({"rapier_substeps": 1, "rapier_positions": "trapezoid"}));
     let euler_one = report("Hopper-v4", json!({"rapier_substeps": 1, "rapier_positions": "euler"}));
     let euler_sixteen = report("Hopper-v4", json!({"rapier_substeps": 16, "rapier_positions": "euler"}));
-    assert!(default.free_qpos_err_median < 1e-5, "{default:?}");
+    assert!(trapezoid_one.free_qpos_err_median < 1e-5, "{trapezoid_one:?}");
     assert!(euler_one.free_qpos_err_median > 4e-4, "{euler_one:?}");
     assert!(
-        euler_sixteen.free_qpos_err_median > 5.0 * default.free_qpos_err_median
+        euler_sixteen.free_qpos_err_median > 5.0 * trapezoid_one.free_qpos_err_median
             && euler_sixteen.free_qpos_err_median < euler_one.free_qpos_err_median / 8.0,
         "{euler_sixteen:?}"
     );
+}
+
+/// MuJoCo's joint-limit rows (vendor patch 0003, the default) against rapier's soft rows
+/// (`"rapier_limits": "soft"`): Ant-v4's median 2.4e-2 -> 6.3e-3 and p95 4.3e-2 -> 2.7e-2,
+/// Walker2d-v4's 3.3e-3 -> 8.7e-4 (its own settings both).
+#[test]
+fn mujocos_limit_rows_beat_rapiers_soft_rows() {
+    for id in ["Ant-v4", "Walker2d-v4"] {
+        let mujoco = report(id, json!({}));
+        let soft = report(id, json!({"rapier_limits": "soft"}));
+        assert!(
+            mujoco.qpos_err_median < soft.qpos_err_median / 2.0 && mujoco.qpos_err_p95 < soft.qpos_err_p95,
+            "{id}: {mujoco:?} against {soft:?}"
+        );
+    }
 }
 
 /// A physics that does not exist, and rapier's settings without rapier or with a value that
@@ -189,6 +207,8 @@ fn bad_physics_choices_are_errors() {
     assert!(e.contains("'rapier_constraints'") && e.contains("rapier"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_constraints": "bullet"}));
     assert!(e.contains("'rapier_constraints'") && e.contains("rapier, mujoco"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_limits": "hard"}));
+    assert!(e.contains("'rapier_limits'") && e.contains("soft, mujoco"), "{e}");
 }
 
 /// An env on rapier is a full env: reset is seeded, a clone steps as the original does (its

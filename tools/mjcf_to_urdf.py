@@ -24,8 +24,8 @@ JNT = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
 # MuJoCo's, but chosen per robot on the replay grid of the committed traces (docs/measurements.md,
 # 2026-12-24, "rapier substeps and positions"), and kept here so a regenerated sidecar keeps it.
 RAPIER = {
-    "hopper": (1, "trapezoid"), "walker2d": (1, "trapezoid"), "walker2d_v5": (1, "trapezoid"),
-    "swimmer": (4, "trapezoid"), "inverted_pendulum": (8, "trapezoid"), "ant": (4, "trapezoid"),
+    "hopper": (4, "trapezoid"), "walker2d": (2, "trapezoid"), "walker2d_v5": (2, "trapezoid"),
+    "swimmer": (4, "trapezoid"), "inverted_pendulum": (8, "trapezoid"), "ant": (8, "trapezoid"),
     "humanoid": (16, "trapezoid"), "half_cheetah": (1, "euler"),
 }
 

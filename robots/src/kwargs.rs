@@ -113,7 +113,8 @@ impl<'a> Kwargs<'a> {
     /// ("explicit", the default, or "implicit", rapier's own: `sim::rapier::Coriolis`) and
     /// `rapier_positions` ("euler" or "trapezoid"; default by the model's integrator,
     /// `sim::rapier::default_positions`) and `rapier_constraints` ("rapier", the default, or
-    /// "mujoco": the MuJoCo engine's constraint forces, a diagnostic, `sim::rapier::Constraints`).
+    /// "mujoco": the MuJoCo engine's constraint forces, a diagnostic, `sim::rapier::Constraints`)
+    /// and `rapier_limits` ("soft", the default, or "mujoco": `sim::rapier::Limits`).
     pub fn engine_options(&mut self) -> Result<sim::EngineOptions, EnvError> {
         let physics = match self.string("physics")? {
             None => sim::Physics::Mujoco,
@@ -148,7 +149,21 @@ impl<'a> Kwargs<'a> {
             }
             Some(s) => s.parse().map_err(|msg: String| self.err("rapier_constraints", msg))?,
         };
-        Ok(sim::EngineOptions { physics, rapier_substeps, rapier_coriolis, rapier_positions, rapier_constraints })
+        let rapier_limits = match self.string("rapier_limits")? {
+            None => sim::Limits::default(),
+            Some(_) if physics != sim::Physics::Rapier => {
+                return Err(self.err("rapier_limits", "only with \"physics\": \"rapier\""));
+            }
+            Some(s) => s.parse().map_err(|msg: String| self.err("rapier_limits", msg))?,
+        };
+        Ok(sim::EngineOptions {
+            physics,
+            rapier_substeps,
+            rapier_coriolis,
+            rapier_positions,
+            rapier_constraints,
+            rapier_limits,
+        })
     }
     /// The keys every env reads last, `render_mode` (no effect here) and the engine options
     /// ([`Kwargs::engine_options`]), then [`Kwargs::finish`]. Returns the engine options.

@@ -18,8 +18,10 @@
 //! patch leaves rapier's own integration bit for bit), and the default's were generated then.
 //! With patch 0002 (trapezoid positions) the robots got their own rapier substeps and position
 //! integration (their sidecars' `[rapier]` tables): the upstream cases now say their substeps
-//! and Euler positions and keep their hashes; the defaults' were generated then (HalfCheetah's,
-//! whose settings did not change, kept its own).
+//! and Euler positions and keep their hashes; the defaults' were generated then (HalfCheetah's
+//! and InvertedPendulum's kept theirs where their settings did not change). With patch 0003 the engine makes MuJoCo's
+//! joint-limit rows by default: the upstream cases say `"rapier_limits": "soft"` and keep their
+//! hashes; the defaults' were generated then.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -155,88 +157,88 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Humanoid-v5", r#"{}"#, 0x8324a869392bb776),
     (
         "Hopper-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0xbf52d535b41c5d29,
     ),
     (
         "Hopper-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0x179387992de15c89,
     ),
     (
         "Walker2d-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0xfcaaf1719cd56aa2,
     ),
     (
         "Walker2d-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0x32fe3937ba7e6688,
     ),
     (
         "InvertedPendulum-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0x46a78798305d135c,
     ),
     (
         "InvertedPendulum-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0x11c6155a05edda63,
     ),
     (
         "Swimmer-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0xe089ec02bb49ddb9,
     ),
     (
         "Swimmer-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0x8c558999cea23d2f,
     ),
     (
         "HalfCheetah-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0xd1cc618cff799190,
     ),
     (
         "HalfCheetah-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0x2e1f66c5eb64b5ee,
     ),
     (
         "Ant-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0xc228920d82553bce,
     ),
     (
         "Ant-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0x91c1bf09daf1ecc7,
     ),
     (
         "Humanoid-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0x92670dfcf5be10fd,
     ),
     (
         "Humanoid-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
         0xc9d276ab53f5d9a8,
     ),
-    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0x9e6bbc30eb2e6eee),
-    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x3f9db99e9932711c),
-    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0x532bcd5b0560044c),
-    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0xd5c2f893c9e9fe1e),
+    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0x639069d99c4b28e9),
+    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0xa36f15e40f93bae3),
+    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0xfdacab0fc8cd5298),
+    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0xbea3b9a829a898f8),
     ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0xae62c3e58f04c477),
     ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0xc8657616e5d354e0),
-    ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0x86a2ba0fc67dff96),
-    ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0x265d292e04e467aa),
-    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x6e41893e5121e3e5),
-    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0xe13c7e52e9b9c3eb),
-    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x21a815d709d02741),
-    ("Ant-v5", r#"{"physics": "rapier"}"#, 0x5489e5f1b676dc4a),
-    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x74c66df2749fcec6),
-    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0xfd7bdd44c890dcf3),
+    ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0xf258374ed13e1daf),
+    ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0xf7f1011029b2f7a1),
+    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x6666b30731b27ee7),
+    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0x97590fc7c7e8e4ad),
+    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x1397a4c79bc64d50),
+    ("Ant-v5", r#"{"physics": "rapier"}"#, 0xe285c30c025ce9df),
+    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0xd02339e9e5212a61),
+    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x83b8401be6fe75da),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0x128a3954245115e5),
     ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x8697e90bd3cadcb4),
     ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xb7fee81ca586fbde),
@@ -286,14 +288,15 @@ fn print_golden_hashes() {
     }
 }
 
-/// rapier's own integration, unpatched in effect (vendor patches 0001-0002 switched off): the
-/// semi-implicit velocity-product forces and Euler positions, with the substeps the engine
-/// took by default before the robots had their own (16 for RK4, 1 for MuJoCo's Euler).
+/// rapier's own integration, unpatched in effect (vendor patches 0001-0003 switched off): the
+/// semi-implicit velocity-product forces, Euler positions and rapier's soft limit rows, with the
+/// substeps the engine took by default before the robots had their own (16 for RK4, 1 for
+/// MuJoCo's Euler).
 fn upstream_rapier(id: &str) -> &'static str {
     if id.starts_with("HalfCheetah") {
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler"}"#
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler", "rapier_limits": "soft"}"#
     } else {
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler"}"#
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#
     }
 }
 

@@ -5,7 +5,7 @@
 use crate::data::Data;
 use crate::derived::{self, Derived};
 use crate::model::Model;
-use crate::rapier::{default_positions, default_substeps, Constraints, Coriolis, Positions, RapierEngine};
+use crate::rapier::{default_positions, default_substeps, Constraints, Coriolis, Limits, Positions, RapierEngine};
 use crate::SimError;
 
 /// Which engine steps a simulation (the env keyword parameter `physics`).
@@ -53,6 +53,8 @@ pub struct EngineOptions {
     pub rapier_positions: Option<Positions>,
     /// Where rapier's constraint forces come from ([`Constraints::Mujoco`]: a diagnostic).
     pub rapier_constraints: Constraints,
+    /// How rapier's joint-limit rows are made.
+    pub rapier_limits: Limits,
 }
 
 /// The engine of one simulation. Cloning gives an independent copy of its state.
@@ -77,6 +79,7 @@ impl Engine {
                 let mut world = Box::new(RapierEngine::new(model, n)?);
                 world.set_coriolis(options.rapier_coriolis);
                 world.set_positions(options.rapier_positions.unwrap_or_else(|| default_positions(model)));
+                world.set_limits(model, options.rapier_limits);
                 world.set_constraints(model, options.rapier_constraints);
                 Engine::Rapier { initial: world.clone(), world }
             }

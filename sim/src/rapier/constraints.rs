@@ -3,7 +3,7 @@
 
 use super::RapierEngine;
 use crate::model::{JointKind, Model};
-use rapier3d_f64::prelude::JointAxesMask;
+use rapier3d_f64::prelude::{JointAxesMask, LimitImpedance};
 
 /// The source of the constraint forces. [`Constraints::Mujoco`] is a measuring instrument, not
 /// a physics: each step the MuJoCo engine's forward pass at the step's start state gives its
@@ -37,7 +37,55 @@ impl std::str::FromStr for Constraints {
     }
 }
 
+/// How rapier's joint-limit rows are made: rapier's soft rows (a spring-damper mapped from
+/// solref/solimp, [`super::softness`]) or MuJoCo's (vendor patch 0003,
+/// `GenericJoint::limit_impedance`: impedance d(r) from solimp, regulariser R, reference
+/// acceleration aref, active within the margin).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Limits {
+    /// rapier's soft rows.
+    Soft,
+    /// MuJoCo's rows: the engine's default, closer to MuJoCo on every task with limits
+    /// (docs/measurements.md 2026-12-24).
+    #[default]
+    Mujoco,
+}
+
+impl Limits {
+    /// The names the keyword parameter takes.
+    pub const NAMES: [&'static str; 2] = ["soft", "mujoco"];
+}
+
+impl std::str::FromStr for Limits {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "soft" => Ok(Limits::Soft),
+            "mujoco" => Ok(Limits::Mujoco),
+            _ => Err(format!("unknown joint-limit rows '{s}' (expected one of {})", Limits::NAMES.join(", "))),
+        }
+    }
+}
+
 impl RapierEngine {
+    /// Make the joint-limit rows as `limits` says (every limited hinge and slide).
+    pub fn set_limits(&mut self, model: &Model, limits: Limits) {
+        for j in model.joints.iter().filter(|j| j.limited && j.kind != JointKind::Free) {
+            let h = self.robot.link_joint[j.link].expect("hinge/slide link has a multibody joint");
+            let (mb, id) = self.robot.multibodies.get_mut(h).expect("multibody joint");
+            mb.link_mut(id).expect("multibody link").joint.data.limit_impedance = match limits {
+                Limits::Soft => None,
+                Limits::Mujoco => Some(LimitImpedance {
+                    solref: j.solref_limit,
+                    solimp: j.solimp_limit,
+                    margin: j.margin,
+                    min_timeconst: 2.0 * model.opt.timestep,
+                    inv_weight: model.dof_invweight0[j.dof_adr],
+                }),
+            };
+        }
+    }
+
     /// Take the constraint forces from `constraints`: with [`Constraints::Mujoco`] rapier's
     /// joint limits and contact pairs are off and [`RapierEngine::step_data`] applies the MuJoCo
     /// engine's; [`Constraints::Rapier`] turns rapier's back on.
@@ -57,7 +105,7 @@ impl RapierEngine {
 #[cfg(test)]
 mod tests {
     use super::super::testing::{engine, robot};
-    use super::Constraints;
+    use super::{Constraints, Limits};
 
     /// With the MuJoCo engine's constraint forces, HalfCheetah (MuJoCo's Euler, which holds
     /// the constraint forces of the step's start over the step) pressed into the floor takes the
@@ -99,5 +147,60 @@ mod tests {
         r.set_constraints(&m, Constraints::Mujoco);
         r.set_constraints(&m, Constraints::Rapier);
         assert!(r.pairs.enabled && !r.mujoco_constraints, "rapier's constraints come back");
+    }
+
+    /// With MuJoCo's limit rows (vendor patch 0003), one rapier substep of HalfCheetah in the air
+    /// with one joint past its limit is the MuJoCo engine's Euler step to 1e-8 (the model's
+    /// damping zeroed: MuJoCo solves the constraint force with the mass matrix and applies it
+    /// with the damping's implicit term, rapier solves and applies with the latter). rapier's
+    /// soft row is far off.
+    #[test]
+    fn mujoco_limit_rows_give_mujocos_euler_step() {
+        let mut m = robot("half_cheetah");
+        m.dof_damping.iter_mut().for_each(|d| *d = 0.0);
+        let mut qpos = m.qpos0.clone();
+        qpos[1] += 5.0;
+        let limited: Vec<usize> = (0..m.joints.len()).filter(|&i| m.joints[i].limited).collect();
+        for &i in &limited {
+            let j = &m.joints[i];
+            qpos[j.qpos_adr] = 0.5 * (j.range[0] + j.range[1]);
+        }
+        let past = &m.joints[limited[1]];
+        qpos[past.qpos_adr] = past.range[1] + 0.05;
+        let mut qvel: Vec<f64> = (0..m.nv).map(|k| 0.5 * (1.3 * k as f64 + 0.4).cos()).collect();
+        // Moving and driven further past it: the row pushes back.
+        qvel[past.dof_adr] = 1.0;
+        let mut ctrl: Vec<f64> = (0..m.nu()).map(|k| 0.7 * (2.1 * k as f64).sin()).collect();
+        for (a, u) in m.actuators.iter().zip(ctrl.iter_mut()) {
+            if a.dof == past.dof_adr {
+                *u = a.gear.signum();
+            }
+        }
+        let mut d = crate::Data::new(&m);
+        crate::mujoco::set_state(&m, &mut d, &qpos, &qvel).expect("state");
+        d.ctrl.copy_from_slice(&ctrl);
+        crate::mujoco::step(&m, &mut d);
+        assert_eq!(d.efc.n, 1, "one limit row, no contact");
+        let force = d.qfrc_constraint.iter().map(|f| f.abs()).fold(0.0, f64::max);
+        assert!(force > 1.0, "the limit pushes: {:?}", d.qfrc_constraint);
+        let error = |limits: Limits| -> (f64, f64) {
+            let mut r = super::super::RapierEngine::new(&m, 1).expect("rapier engine");
+            r.set_limits(&m, limits);
+            r.set_state(&m, &qpos, &qvel);
+            r.step(&m, &ctrl);
+            let (mut q, mut v) = (qpos.clone(), qvel.clone());
+            r.state(&m, &mut q, &mut v);
+            let dq = q.iter().zip(&d.qpos).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let dv = v.iter().zip(&d.qvel).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            (dq, dv)
+        };
+        let (dq, dv) = error(Limits::Mujoco);
+        eprintln!("one limit row, MuJoCo's (force {force:.1}): qpos {dq:.2e}, qvel {dv:.2e} from the MuJoCo engine");
+        // Measured 1.6e-11 / 1.6e-9, as much as the same state where the row's force is zero
+        // (1.7e-9: the undamped dynamics' round-off at these speeds); the soft row's is 0.5.
+        assert!(dq < 1e-10 && dv < 1e-8, "qpos {dq:e}, qvel {dv:e} from the MuJoCo engine");
+        let (dq, dv) = error(Limits::Soft);
+        eprintln!("rapier's soft row: qpos {dq:.2e}, qvel {dv:.2e}");
+        assert!(dv > 1e-4, "rapier's soft row is not MuJoCo's: qvel {dv:e}");
     }
 }

@@ -39,7 +39,7 @@ mod state;
 mod step;
 
 pub use bridge::RapierRobot;
-pub use constraints::Constraints;
+pub use constraints::{Constraints, Limits};
 use softness::contact_softness;
 pub use softness::softness;
 
@@ -229,8 +229,9 @@ impl RapierEngine {
     }
 
     /// The world of `model` with `substeps` solver substeps per timestep (the velocity-product
-    /// forces as [`Coriolis::default`], the positions as [`default_positions`];
-    /// [`RapierEngine::set_coriolis`] and [`RapierEngine::set_positions`] change them).
+    /// forces as [`Coriolis::default`], the positions as [`default_positions`], the limit rows as
+    /// [`Limits::default`]; [`RapierEngine::set_coriolis`], [`RapierEngine::set_positions`] and
+    /// [`RapierEngine::set_limits`] change them).
     pub fn new(model: &Model, substeps: usize) -> Result<RapierEngine, SimError> {
         if let Some(j) = model.joints.iter().find(|j| j.kind == JointKind::Free && model.links[j.link].parent != 0) {
             return Err(SimError::State(format!(
@@ -320,6 +321,7 @@ impl RapierEngine {
         };
         engine.set_coriolis(Coriolis::default());
         engine.set_positions(default_positions(model));
+        engine.set_limits(model, Limits::default());
         Ok(engine)
     }
 }
