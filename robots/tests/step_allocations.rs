@@ -70,7 +70,12 @@ fn actions(dim: usize, seed: u64) -> Vec<Vec<f64>> {
 
 /// `env.step_into` over a replayed stretch (up to the episode's end): allocations per step.
 fn single_env(id: &str) -> Vec<usize> {
-    let mut env = robots::make_default(id).unwrap();
+    single_env_with(id, &serde_json::Map::new())
+}
+
+/// [`single_env`] with keyword parameters.
+fn single_env_with(id: &str, kwargs: &serde_json::Map<String, serde_json::Value>) -> Vec<usize> {
+    let mut env = robots::make(id, kwargs).unwrap();
     env.reset(Some(7));
     let acts = actions(env.action_dim(), 1);
     let start = env.episode_state();
@@ -89,7 +94,11 @@ fn single_env(id: &str) -> Vec<usize> {
         counts.push(allocations(|| {
             env.step_into(a, &mut obs).unwrap();
         }));
-        assert_eq!(&obs, want, "{id}: the replay left the first pass's states");
+        // On rapier the replay is near the first pass, not equal: its state goes in through the
+        // joint coordinates (the last bit rounds) and its contact manifolds are rebuilt.
+        if kwargs.is_empty() {
+            assert_eq!(&obs, want, "{id}: the replay left the first pass's states");
+        }
     }
     counts
 }
@@ -125,5 +134,36 @@ fn a_step_on_the_mujoco_engine_allocates_nothing() {
         let batch = vec_env(id);
         assert!(batch.len() >= 5, "{id}: only {} vectorised steps without a reset", batch.len());
         assert!(batch.iter().all(|&n| n == 0), "{id}: a vectorised step allocated: {batch:?}");
+    }
+}
+
+/// The rapier engine is not allocation-free yet (issue 44, item 4: rapier's pipeline builds its
+/// islands, contact graph, constraint buffers and each substep's mass-matrix factorisation
+/// afresh): the per-step counts, median over a replayed stretch, must not grow past twice what
+/// was measured (2026-12-24, vendor patches 0001-0003, each robot's own substeps), so that a change
+/// adding allocations to the hot path fails here. Printed with `-- --nocapture`.
+#[test]
+fn a_step_on_the_rapier_engine_allocates_no_more_than_measured() {
+    const MEASURED: [(&str, usize); 7] = [
+        ("InvertedPendulum-v4", 40),
+        ("Hopper-v4", 59),
+        ("Walker2d-v4", 44),
+        ("HalfCheetah-v4", 65),
+        ("Swimmer-v4", 52),
+        ("Ant-v4", 140),
+        ("Humanoid-v4", 196),
+    ];
+    let rapier = serde_json::json!({"physics": "rapier"}).as_object().unwrap().clone();
+    for (id, measured) in MEASURED {
+        let mut counts = single_env_with(id, &rapier);
+        assert!(counts.len() >= 5, "{id}: the stretch ended after {} steps", counts.len());
+        counts.sort_unstable();
+        let median = counts[counts.len() / 2];
+        println!(
+            "{id} on rapier: {median} allocations per step (median; {} to {})",
+            counts[0],
+            counts[counts.len() - 1]
+        );
+        assert!(median <= 2 * measured, "{id} on rapier: {median} allocations per step, measured {measured}");
     }
 }
