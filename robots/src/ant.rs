@@ -135,7 +135,7 @@ impl Task for Ant {
         p.terminate_when_unhealthy = k.bool("terminate_when_unhealthy", d.terminate_when_unhealthy)?;
         p.healthy_z_range = k.range("healthy_z_range", d.healthy_z_range)?;
         p.contact_force_range = k.range("contact_force_range", d.contact_force_range)?;
-        p.reset_noise_scale = k.finite("reset_noise_scale", d.reset_noise_scale)?;
+        p.reset_noise_scale = k.noise_scale("reset_noise_scale", d.reset_noise_scale)?;
         p.exclude_current_positions_from_observation =
             k.bool("exclude_current_positions_from_observation", d.exclude_current_positions_from_observation)?;
         let mut main_body_name = None;

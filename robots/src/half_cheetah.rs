@@ -81,7 +81,7 @@ impl Task for HalfCheetah {
             frame_skip,
             forward_reward_weight: k.f64("forward_reward_weight", d.forward_reward_weight)?,
             ctrl_cost_weight: k.f64("ctrl_cost_weight", d.ctrl_cost_weight)?,
-            reset_noise_scale: k.finite("reset_noise_scale", d.reset_noise_scale)?,
+            reset_noise_scale: k.noise_scale("reset_noise_scale", d.reset_noise_scale)?,
             exclude_current_positions_from_observation: k
                 .bool("exclude_current_positions_from_observation", d.exclude_current_positions_from_observation)?,
         };

@@ -136,7 +136,7 @@ impl Task for Humanoid {
         p.healthy_reward = k.f64("healthy_reward", d.healthy_reward)?;
         p.terminate_when_unhealthy = k.bool("terminate_when_unhealthy", d.terminate_when_unhealthy)?;
         p.healthy_z_range = k.range("healthy_z_range", d.healthy_z_range)?;
-        p.reset_noise_scale = k.finite("reset_noise_scale", d.reset_noise_scale)?;
+        p.reset_noise_scale = k.noise_scale("reset_noise_scale", d.reset_noise_scale)?;
         p.exclude_current_positions_from_observation =
             k.bool("exclude_current_positions_from_observation", d.exclude_current_positions_from_observation)?;
         if version == Version::V4 {

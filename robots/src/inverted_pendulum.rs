@@ -77,7 +77,7 @@ impl Task for InvertedPendulum {
                 k.ignore("default_camera_config");
                 InvertedPendulumParams {
                     frame_skip: k.usize("frame_skip", d.frame_skip)?,
-                    reset_noise_scale: k.finite("reset_noise_scale", d.reset_noise_scale)?,
+                    reset_noise_scale: k.noise_scale("reset_noise_scale", d.reset_noise_scale)?,
                 }
             }
             Version::V4 => d,

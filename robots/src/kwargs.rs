@@ -5,6 +5,9 @@ use crate::env::EnvError;
 use serde_json::{Map, Value};
 use std::collections::BTreeSet;
 
+/// The largest reset noise scale an env takes ([`Kwargs::noise_scale`]).
+pub const MAX_NOISE_SCALE: f64 = 1e100;
+
 /// A JSON object of keyword parameters being consumed by one env constructor.
 pub struct Kwargs<'a> {
     env: &'a str,
@@ -45,6 +48,17 @@ impl<'a> Kwargs<'a> {
         let v = self.f64(key, default)?;
         if !v.is_finite() {
             return Err(self.err(key, format!("expected a finite number, got {v}")));
+        }
+        Ok(v)
+    }
+    /// A reset noise scale: finite and at most [`MAX_NOISE_SCALE`] in size. Gymnasium takes any
+    /// float, but a scale near f64::MAX overflows the uniform draw's range and the Gaussian's
+    /// product (a reset state of inf), and one far beyond the robot's size is no state any
+    /// engine steps.
+    pub fn noise_scale(&mut self, key: &str, default: f64) -> Result<f64, EnvError> {
+        let v = self.finite(key, default)?;
+        if v.abs() > MAX_NOISE_SCALE {
+            return Err(self.err(key, format!("expected at most {MAX_NOISE_SCALE:e} in size, got {v:e}")));
         }
         Ok(v)
     }

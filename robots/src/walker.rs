@@ -67,7 +67,7 @@ impl WalkerParams {
             ctrl_cost_weight: k.f64("ctrl_cost_weight", d.ctrl_cost_weight)?,
             healthy_reward: k.f64("healthy_reward", d.healthy_reward)?,
             terminate_when_unhealthy: k.bool("terminate_when_unhealthy", d.terminate_when_unhealthy)?,
-            reset_noise_scale: k.finite("reset_noise_scale", d.reset_noise_scale)?,
+            reset_noise_scale: k.noise_scale("reset_noise_scale", d.reset_noise_scale)?,
             exclude_current_positions_from_observation: k
                 .bool("exclude_current_positions_from_observation", d.exclude_current_positions_from_observation)?,
         };

@@ -50,3 +50,29 @@ fn an_infinite_reset_noise_scale_is_refused_by_name() {
         }
     }
 }
+
+/// A finite reset_noise_scale too large to give a finite reset state is refused by name too
+/// (the long fuzz of env_kwargs_structured: Hopper-v5 with 1.7e308 panicked in the uniform draw),
+/// and the largest one taken resets and steps on every id without a panic.
+#[test]
+fn a_huge_reset_noise_scale_is_refused_and_the_largest_taken_steps() {
+    for id in robots::ENV_IDS {
+        let kwargs = serde_json::json!({ "reset_noise_scale": 1.7024552264217484e308 });
+        match robots::make(id, kwargs.as_object().unwrap()) {
+            Ok(_) => panic!("{id}: reset_noise_scale 1.7e308 was taken"),
+            Err(e) => assert!(e.to_string().contains("reset_noise_scale"), "{id}: {e}"),
+        }
+        for physics in ["mujoco", "rapier"] {
+            let kwargs =
+                serde_json::json!({ "reset_noise_scale": robots::kwargs::MAX_NOISE_SCALE, "physics": physics });
+            let mut env = match robots::make(id, kwargs.as_object().unwrap()) {
+                Ok(env) => env,
+                // InvertedPendulum-v4 has no reset_noise_scale in Gymnasium either.
+                Err(e) if e.to_string().contains("not a keyword parameter") => break,
+                Err(e) => panic!("{id} {physics}: {e}"),
+            };
+            env.reset(Some(3));
+            let _ = env.step(&vec![0.0; env.action_dim()]);
+        }
+    }
+}
