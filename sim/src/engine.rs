@@ -61,11 +61,11 @@ pub struct EngineOptions {
 #[derive(Clone)]
 pub enum Engine {
     Mujoco,
-    /// The world that steps, and the world as built (boxed: a rapier world is large beside the
-    /// unit variant).
+    /// The world that steps (boxed: a rapier world is large beside the unit variant), and the
+    /// options it was built with, from which a reset builds it again.
     Rapier {
         world: Box<RapierEngine>,
-        initial: Box<RapierEngine>,
+        options: EngineOptions,
     },
 }
 
@@ -74,15 +74,7 @@ impl Engine {
     pub fn new(model: &Model, options: EngineOptions) -> Result<Engine, SimError> {
         Ok(match options.physics {
             Physics::Mujoco => Engine::Mujoco,
-            Physics::Rapier => {
-                let n = options.rapier_substeps.unwrap_or_else(|| default_substeps(model));
-                let mut world = Box::new(RapierEngine::new(model, n)?);
-                world.set_coriolis(options.rapier_coriolis);
-                world.set_positions(options.rapier_positions.unwrap_or_else(|| default_positions(model)));
-                world.set_limits(model, options.rapier_limits);
-                world.set_constraints(model, options.rapier_constraints);
-                Engine::Rapier { initial: world.clone(), world }
-            }
+            Physics::Rapier => Engine::Rapier { world: Box::new(rapier_world(model, &options)?), options },
         })
     }
 
@@ -103,13 +95,14 @@ impl Engine {
     }
 
     /// Forget what the engine keeps from earlier steps, as MuJoCo's `mj_resetData` does before a
-    /// reset sets the state: a rapier world returns to the one the engine was built with
-    /// (contact manifolds and their warm-start impulses, islands, solver caches), so an episode
-    /// from a seed is the same whatever episodes came before it. The MuJoCo engine keeps
-    /// nothing between steps.
-    pub fn reset(&mut self) {
-        if let Engine::Rapier { world, initial } = self {
-            world.clone_from(initial);
+    /// reset sets the state: a rapier world is built again as the engine was (contact manifolds
+    /// and their warm-start impulses, islands, solver caches all new), so an episode from a seed
+    /// is the same whatever episodes came before it. Built, not copied from a kept one: a second
+    /// world per env would double the engine's memory. The MuJoCo engine keeps nothing between
+    /// steps.
+    pub fn reset(&mut self, m: &Model) {
+        if let Engine::Rapier { world, options } = self {
+            **world = rapier_world(m, options).expect("a rapier world built once builds again");
         }
     }
 
@@ -136,6 +129,17 @@ impl Engine {
             Engine::Rapier { world, .. } => world.step_data(m, d),
         }
     }
+}
+
+/// The rapier world of `model` as `options` say.
+fn rapier_world(model: &Model, options: &EngineOptions) -> Result<RapierEngine, SimError> {
+    let n = options.rapier_substeps.unwrap_or_else(|| default_substeps(model));
+    let mut world = RapierEngine::new(model, n)?;
+    world.set_coriolis(options.rapier_coriolis);
+    world.set_positions(options.rapier_positions.unwrap_or_else(|| default_positions(model)));
+    world.set_limits(model, options.rapier_limits);
+    world.set_constraints(model, options.rapier_constraints);
+    Ok(world)
 }
 
 #[cfg(test)]
