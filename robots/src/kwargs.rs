@@ -142,34 +142,10 @@ impl<'a> Kwargs<'a> {
             Some(_) => Some(self.usize("rapier_substeps", 1)?),
         };
         self.used.insert("rapier_substeps".into());
-        let rapier_coriolis = match self.string("rapier_coriolis")? {
-            None => sim::Coriolis::default(),
-            Some(_) if physics != sim::Physics::Rapier => {
-                return Err(self.err("rapier_coriolis", "only with \"physics\": \"rapier\""));
-            }
-            Some(s) => s.parse().map_err(|msg: String| self.err("rapier_coriolis", msg))?,
-        };
-        let rapier_positions = match self.string("rapier_positions")? {
-            None => None,
-            Some(_) if physics != sim::Physics::Rapier => {
-                return Err(self.err("rapier_positions", "only with \"physics\": \"rapier\""));
-            }
-            Some(s) => Some(s.parse().map_err(|msg: String| self.err("rapier_positions", msg))?),
-        };
-        let rapier_constraints = match self.string("rapier_constraints")? {
-            None => sim::Constraints::default(),
-            Some(_) if physics != sim::Physics::Rapier => {
-                return Err(self.err("rapier_constraints", "only with \"physics\": \"rapier\""));
-            }
-            Some(s) => s.parse().map_err(|msg: String| self.err("rapier_constraints", msg))?,
-        };
-        let rapier_limits = match self.string("rapier_limits")? {
-            None => sim::Limits::default(),
-            Some(_) if physics != sim::Physics::Rapier => {
-                return Err(self.err("rapier_limits", "only with \"physics\": \"rapier\""));
-            }
-            Some(s) => s.parse().map_err(|msg: String| self.err("rapier_limits", msg))?,
-        };
+        let rapier_coriolis = self.rapier_option("rapier_coriolis", physics)?.unwrap_or_default();
+        let rapier_positions = self.rapier_option("rapier_positions", physics)?;
+        let rapier_constraints = self.rapier_option("rapier_constraints", physics)?.unwrap_or_default();
+        let rapier_limits = self.rapier_option("rapier_limits", physics)?.unwrap_or_default();
         Ok(sim::EngineOptions {
             physics,
             rapier_substeps,
@@ -178,6 +154,20 @@ impl<'a> Kwargs<'a> {
             rapier_constraints,
             rapier_limits,
         })
+    }
+    /// A named setting of the rapier engine (`key` as a string, parsed by `T`'s `FromStr`): `None`
+    /// when absent, an error naming the key when given without `"physics": "rapier"` or with a
+    /// value `T` does not know.
+    fn rapier_option<T: std::str::FromStr<Err = String>>(
+        &mut self,
+        key: &str,
+        physics: sim::Physics,
+    ) -> Result<Option<T>, EnvError> {
+        match self.string(key)? {
+            None => Ok(None),
+            Some(_) if physics != sim::Physics::Rapier => Err(self.err(key, "only with \"physics\": \"rapier\"")),
+            Some(s) => s.parse().map(Some).map_err(|msg: String| self.err(key, msg)),
+        }
     }
     /// The keys every env reads last, `render_mode` (no effect here) and the engine options
     /// ([`Kwargs::engine_options`]), then [`Kwargs::finish`]. Returns the engine options.

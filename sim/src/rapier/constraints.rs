@@ -2,8 +2,8 @@
 //! contacts, or, as a diagnostic (issue 44, item 3), the MuJoCo engine's.
 
 use super::RapierEngine;
-use crate::model::{JointKind, Model};
-use rapier3d_f64::prelude::{JointAxesMask, LimitImpedance};
+use crate::model::{Joint, JointKind, Model};
+use rapier3d_f64::prelude::{GenericJoint, JointAxesMask, LimitImpedance};
 
 /// The source of the constraint forces. [`Constraints::Mujoco`] is a measuring instrument, not
 /// a physics: each step the MuJoCo engine's forward pass at the step's start state gives its
@@ -71,9 +71,7 @@ impl RapierEngine {
     /// Make the joint-limit rows as `limits` says (every limited hinge and slide).
     pub fn set_limits(&mut self, model: &Model, limits: Limits) {
         for j in model.joints.iter().filter(|j| j.limited && j.kind != JointKind::Free) {
-            let h = self.robot.link_joint[j.link].expect("hinge/slide link has a multibody joint");
-            let (mb, id) = self.robot.multibodies.get_mut(h).expect("multibody joint");
-            mb.link_mut(id).expect("multibody link").joint.data.limit_impedance = match limits {
+            self.joint_data_mut(j).limit_impedance = match limits {
                 Limits::Soft => None,
                 Limits::Mujoco => Some(LimitImpedance {
                     solref: j.solref_limit,
@@ -94,17 +92,22 @@ impl RapierEngine {
         self.mujoco_constraints = !rapier;
         self.pairs.enabled = rapier;
         for j in model.joints.iter().filter(|j| j.limited && j.kind != JointKind::Free) {
-            let h = self.robot.link_joint[j.link].expect("hinge/slide link has a multibody joint");
-            let (mb, id) = self.robot.multibodies.get_mut(h).expect("multibody joint");
             let axis = if j.kind == JointKind::Hinge { JointAxesMask::ANG_X } else { JointAxesMask::LIN_X };
-            mb.link_mut(id).expect("multibody link").joint.data.limit_axes.set(axis, rapier);
+            self.joint_data_mut(j).limit_axes.set(axis, rapier);
         }
+    }
+
+    /// The rapier joint of hinge or slide `j`.
+    fn joint_data_mut(&mut self, j: &Joint) -> &mut GenericJoint {
+        let h = self.robot.link_joint[j.link].expect("hinge/slide link has a multibody joint");
+        let (mb, id) = self.robot.multibodies.get_mut(h).expect("multibody joint");
+        &mut mb.link_mut(id).expect("multibody link").joint.data
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::super::testing::{engine, robot};
+    use super::super::testing::{engine, max_difference, robot};
     use super::{Constraints, Limits};
 
     /// With the MuJoCo engine's constraint forces, HalfCheetah (MuJoCo's Euler, which holds
@@ -133,8 +136,8 @@ mod tests {
             crate::mujoco::set_state(&m, &mut ours, &qpos, &qvel).expect("state");
             ours.ctrl.copy_from_slice(&ctrl);
             r.step_data(&m, &mut ours);
-            let dq = ours.qpos.iter().zip(&d.qpos).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            let dv = ours.qvel.iter().zip(&d.qvel).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let dq = max_difference(&ours.qpos, &d.qpos);
+            let dv = max_difference(&ours.qvel, &d.qvel);
             (dq, dv)
         };
         let (dq, dv) = error(Constraints::Mujoco);
@@ -190,8 +193,8 @@ mod tests {
             r.step(&m, &ctrl);
             let (mut q, mut v) = (qpos.clone(), qvel.clone());
             r.state(&m, &mut q, &mut v);
-            let dq = q.iter().zip(&d.qpos).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            let dv = v.iter().zip(&d.qvel).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let dq = max_difference(&q, &d.qpos);
+            let dv = max_difference(&v, &d.qvel);
             (dq, dv)
         };
         let (dq, dv) = error(Limits::Mujoco);

@@ -210,15 +210,19 @@ impl RapierEngine {
     /// comes back into `d`'s qpos and qvel. With [`Constraints::Mujoco`] the MuJoCo engine's
     /// whole forward pass runs too, and its constraint forces join the generalized forces.
     pub fn step_data(&mut self, m: &Model, d: &mut crate::Data) {
-        crate::kinematics::positions(m, d);
-        crate::kinematics::velocities(m, d);
-        crate::mujoco::dynamics::actuation(m, d);
+        if self.mujoco_constraints {
+            // The whole forward pass: its kinematics and actuation too.
+            crate::mujoco::forward(m, d);
+        } else {
+            crate::kinematics::positions(m, d);
+            crate::kinematics::velocities(m, d);
+            crate::mujoco::dynamics::actuation(m, d);
+        }
         self.qfrc_applied.copy_from_slice(&d.qfrc_applied);
         if m.opt.density > 0.0 || m.opt.viscosity > 0.0 {
             crate::mujoco::fluid::add_fluid_forces_to(m, d, &mut self.qfrc_applied);
         }
         if self.mujoco_constraints {
-            crate::mujoco::forward(m, d);
             for (f, c) in self.qfrc_applied.iter_mut().zip(&d.qfrc_constraint) {
                 *f += c;
             }
@@ -357,5 +361,10 @@ pub(crate) mod testing {
 
     pub(crate) fn engine(m: &Model) -> RapierEngine {
         RapierEngine::new(m, default_substeps(m)).expect("rapier engine")
+    }
+
+    /// The largest |a - b| over two equally long vectors.
+    pub(crate) fn max_difference(a: &[f64], b: &[f64]) -> f64 {
+        a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
     }
 }

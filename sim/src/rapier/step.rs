@@ -92,7 +92,7 @@ impl RapierEngine {
 
 #[cfg(test)]
 mod tests {
-    use super::super::testing::{airborne_state, engine, robot};
+    use super::super::testing::{airborne_state, engine, max_difference, robot};
     use super::RapierEngine;
     use crate::derived::Derived;
     use nalgebra::Vector3;
@@ -163,8 +163,8 @@ mod tests {
             r.step(&m, &ctrl);
             let (mut q, mut v) = (qpos.clone(), qvel.clone());
             r.state(&m, &mut q, &mut v);
-            let dq = q.iter().zip(&d.qpos).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            let dv = v.iter().zip(&d.qvel).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let dq = max_difference(&q, &d.qpos);
+            let dv = max_difference(&v, &d.qvel);
             (dq, dv)
         };
         let (dq, dv) = error(Coriolis::Explicit);
