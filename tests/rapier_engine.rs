@@ -29,30 +29,30 @@ fn report(id: &str, extra: serde_json::Value) -> Fidelity {
     f
 }
 
-/// Per id, with the robot's rapier settings (its sidecar's `[rapier]` table: substeps and
-/// position integration, chosen on the replay grid, docs/measurements.md 2026-12-24), the soft
-/// limits and contacts mapped from solref/solimp, rapier's soft constraints without their
-/// stabilization pass, the velocity-product forces explicit and MuJoCo's joint-limit rows (vendor
-/// patches 0001-0003;
-/// 2026-12-24, AMD EPYC Zen 3): next_qpos max-error median and p95 over all lines, the median
-/// over constraint-free lines, and next_qvel RMS/std. Issue 15's targets for the tasks with
-/// contacts: median <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-4, RMS/std <= 0.1.
+/// Per id, with the robot's rapier settings (its sidecar's `[rapier]` table: substeps, sweeps
+/// per substep and position integration, chosen on the replay grids, docs/measurements.md
+/// 2026-12-24), rapier's soft constraints without their stabilization pass, the
+/// velocity-product forces explicit, MuJoCo's joint-limit rows and MuJoCo's contact rows (vendor
+/// patches 0001-0004; 2026-12-24, AMD EPYC Zen 3): next_qpos max-error median and p95 over all
+/// lines, the median over constraint-free lines, and next_qvel RMS/std. Issue 44's targets: median
+/// <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-5 (HalfCheetah 1e-9), RMS/std <= 0.05.
 const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
     // 8 substeps, trapezoid.
     ("InvertedPendulum-v4", 2.63e-05, 1.77e-03, 3.37e-05, 0.0382),
-    // 4 substeps, trapezoid (16 Euler substeps and rapier's soft limits before: 2.4e-4, 3.5e-3,
-    // 5.1e-5, 0.082).
-    ("Hopper-v4", 1.57e-04, 2.09e-03, 9.73e-07, 0.0669),
-    // 2 substeps, trapezoid.
-    ("Walker2d-v4", 8.65e-04, 1.53e-02, 7.26e-05, 0.0619),
-    // 1 substep, Euler positions: constraint-free, MuJoCo's Euler to round-off (3.4e-3 with
-    // rapier's semi-implicit Coriolis).
-    ("HalfCheetah-v4", 6.87e-03, 5.10e-02, 3.53e-11, 0.139),
+    // 4 substeps, 4 sweeps, trapezoid (rapier's contacts before: 1.6e-4, 2.1e-3, 9.7e-7, 0.067).
+    ("Hopper-v4", 2.39e-05, 2.24e-04, 9.73e-07, 0.00763),
+    // 2 substeps, 10 sweeps, trapezoid (rapier's contacts: 8.7e-4, 1.5e-2, 7.3e-5, 0.062).
+    ("Walker2d-v4", 3.67e-04, 4.98e-03, 7.26e-05, 0.0164),
+    // 1 substep, 10 sweeps, Euler positions: constraint-free, MuJoCo's Euler to round-off (3.4e-3
+    // with rapier's semi-implicit Coriolis); rapier's contacts: 6.9e-3, 5.1e-2, 0.139.
+    ("HalfCheetah-v4", 6.44e-04, 2.70e-02, 3.31e-11, 0.043),
     // 4 substeps, trapezoid; fluid forces from MuJoCo's model, held over the timestep.
     ("Swimmer-v4", 1.96e-04, 1.36e-03, 1.89e-04, 0.013),
-    // Free roots: rapier's free root at the torso's centre of mass. 8 and 16 substeps, trapezoid.
-    ("Ant-v4", 6.30e-03, 2.67e-02, 2.84e-03, 0.192),
-    ("Humanoid-v4", 4.74e-03, 2.34e-02, 4.32e-04, 0.125),
+    // Free roots: rapier's free root at the torso's centre of mass. Ant: 8 substeps, 1 sweep,
+    // trapezoid (rapier's contacts: 6.3e-3, 2.7e-2, 2.8e-3, 0.192); Humanoid: 16 substeps, 10
+    // sweeps, trapezoid (rapier's contacts: 4.7e-3, 2.3e-2, 4.3e-4, 0.125).
+    ("Ant-v4", 8.82e-03, 2.17e-02, 4.25e-03, 0.205),
+    ("Humanoid-v4", 9.08e-04, 6.43e-03, 4.32e-04, 0.0322),
 ];
 
 /// Each id within 2x its measured figures (the errors are deterministic; 2x leaves room for a
@@ -92,35 +92,47 @@ fn hopper_meets_the_one_step_targets() {
 
 /// Ant's observation with contact forces (`use_contact_forces`) on rapier: cfrc_ext comes from
 /// rapier's contact impulses, on the bodies MuJoCo has them on. Measured 2026-12-24 on the
-/// committed trace (40,320 entries): 1,932 non-zero in both, 108 in MuJoCo's only, 1,296 in
-/// rapier's only (rapier's feet touch down in more lines); cosine similarity 0.67.
+/// committed trace (40,320 entries), as (non-zero in both, in MuJoCo's only, in rapier's only,
+/// cosine similarity): rapier's contacts (`"rapier_contacts": "soft"`) 1,932, 108, 1,296, 0.67
+/// (its speculative rows touch down in more lines); MuJoCo's rows 1,085, 955, 613, 0.53: they
+/// act only within Ant's 1 cm margin, where MuJoCo makes a contact for each end of a leg's
+/// capsule and parry's capsule-plane manifold has one point for a tilted capsule (issue 44).
 #[test]
 fn ant_contact_forces_come_from_rapier_contacts() {
     let path = format!("{}/tests/data/Ant-v4.contact_forces.trace.jsonl.gz", env!("CARGO_MANIFEST_DIR"));
     let (trace, _) = Trace::read(&path).unwrap();
-    let mut k = trace.header.kwargs.clone();
-    k.insert("physics".into(), "rapier".into());
-    let mut env = robots::make("Ant-v4", &k).unwrap();
-    let ours = replay_onestep(&trace, env.as_mut()).unwrap();
-    let (mut both, mut theirs_only, mut ours_only, mut products, mut norms) = (0, 0, 0, 0.0, [0.0, 0.0]);
-    for (line, mine) in trace.lines.iter().zip(&ours) {
-        let (a, b) = (&line.next_obs[27..], &mine.next_obs[27..]);
-        assert_eq!(a.len(), b.len());
-        for (x, y) in a.iter().zip(b) {
-            match (*x != 0.0, *y != 0.0) {
-                (true, true) => both += 1,
-                (true, false) => theirs_only += 1,
-                (false, true) => ours_only += 1,
-                _ => {}
+    for contacts in ["soft", "mujoco"] {
+        let mut k = trace.header.kwargs.clone();
+        k.insert("physics".into(), "rapier".into());
+        k.insert("rapier_contacts".into(), contacts.into());
+        let mut env = robots::make("Ant-v4", &k).unwrap();
+        let ours = replay_onestep(&trace, env.as_mut()).unwrap();
+        let (mut both, mut theirs_only, mut ours_only, mut products, mut norms) = (0, 0, 0, 0.0, [0.0, 0.0]);
+        for (line, mine) in trace.lines.iter().zip(&ours) {
+            let (a, b) = (&line.next_obs[27..], &mine.next_obs[27..]);
+            assert_eq!(a.len(), b.len());
+            for (x, y) in a.iter().zip(b) {
+                match (*x != 0.0, *y != 0.0) {
+                    (true, true) => both += 1,
+                    (true, false) => theirs_only += 1,
+                    (false, true) => ours_only += 1,
+                    _ => {}
+                }
+                products += x * y;
+                norms[0] += x * x;
+                norms[1] += y * y;
             }
-            products += x * y;
-            norms[0] += x * x;
-            norms[1] += y * y;
         }
+        let cosine = products / (norms[0] * norms[1]).sqrt();
+        eprintln!(
+            "Ant-v4 cfrc_ext on rapier ({contacts} contacts): both {both}, MuJoCo only {theirs_only}, rapier only {ours_only}; cosine {cosine:.3}"
+        );
+        let (ratio, least_cosine) = if contacts == "soft" { (5, 0.5) } else { (1, 0.45) };
+        assert!(
+            both > ratio * theirs_only.max(1) && cosine > least_cosine,
+            "{contacts}: {both} {theirs_only} {ours_only} {cosine}"
+        );
     }
-    let cosine = products / (norms[0] * norms[1]).sqrt();
-    eprintln!("Ant-v4 cfrc_ext on rapier: both {both}, MuJoCo only {theirs_only}, rapier only {ours_only}; cosine {cosine:.3}");
-    assert!(both > 10 * theirs_only.max(1) / 2 && cosine > 0.5, "{both} {theirs_only} {ours_only} {cosine}");
 }
 
 /// Issue 44's constraint-free target for HalfCheetah (MuJoCo's Euler): <= 1e-9 with the explicit
@@ -138,18 +150,17 @@ fn half_cheetah_is_mujocos_euler_where_nothing_touches() {
 /// engine's constraint forces at each step's start in place of rapier's limits and contacts
 /// (`"rapier_constraints": "mujoco"`), HalfCheetah (MuJoCo's Euler, which holds them over the
 /// step too) replays real MuJoCo's trace to round-off on every line (measured median 1.3e-11,
-/// p95 7.5e-11), where rapier's own constraints leave 7.2e-3; Hopper's median falls from 1.9e-4
-/// to 7.5e-6 (RK4 re-evaluates the forces within the step, the diagnostic holds them).
+/// p95 7.5e-11), where rapier's own constraints left 7.2e-3; Hopper's median is 5.8e-6 (RK4
+/// re-evaluates the forces within the step, the diagnostic holds them), and with MuJoCo's rows
+/// inside rapier (patches 0003, 0004) the engine's own is within 5x of it (2.4e-5; rapier's
+/// soft rows left 1.9e-4).
 #[test]
 fn mujocos_constraint_forces_leave_only_the_integration_error() {
     let cheetah = report("HalfCheetah-v4", json!({"rapier_constraints": "mujoco"}));
     assert!(cheetah.qpos_err_p95 <= 1e-9 && cheetah.qvel_norm_rms <= 1e-6, "{cheetah:?}");
     let hopper = report("Hopper-v4", json!({"rapier_constraints": "mujoco"}));
     let own = report("Hopper-v4", json!({}));
-    assert!(
-        hopper.qpos_err_median <= 2.0 * 7.5e-6 && hopper.qpos_err_median < own.qpos_err_median / 10.0,
-        "{hopper:?}"
-    );
+    assert!(hopper.qpos_err_median <= 2.0 * 7.5e-6 && own.qpos_err_median < 5.0 * hopper.qpos_err_median, "{hopper:?}");
 }
 
 /// `rapier_substeps` and `rapier_positions` reach the engine, and the trapezoid rule (vendor
@@ -170,8 +181,8 @@ fn substeps_and_positions_are_parameters() {
 }
 
 /// MuJoCo's joint-limit rows (vendor patch 0003, the default) against rapier's soft rows
-/// (`"rapier_limits": "soft"`): Ant-v4's median 2.4e-2 -> 6.3e-3 and p95 4.3e-2 -> 2.7e-2,
-/// Walker2d-v4's 3.3e-3 -> 8.7e-4 (its own settings both).
+/// (`"rapier_limits": "soft"`), everything else the default: Ant-v4's median 2.3e-2 -> 8.8e-3
+/// and p95 3.9e-2 -> 2.2e-2, Walker2d-v4's 1.9e-3 -> 3.7e-4 (measured 2026-12-24).
 #[test]
 fn mujocos_limit_rows_beat_rapiers_soft_rows() {
     for id in ["Ant-v4", "Walker2d-v4"] {
@@ -179,6 +190,26 @@ fn mujocos_limit_rows_beat_rapiers_soft_rows() {
         let soft = report(id, json!({"rapier_limits": "soft"}));
         assert!(
             mujoco.qpos_err_median < soft.qpos_err_median / 2.0 && mujoco.qpos_err_p95 < soft.qpos_err_p95,
+            "{id}: {mujoco:?} against {soft:?}"
+        );
+    }
+}
+
+/// MuJoCo's contact rows (vendor patch 0004, the default) against rapier's contact constraints
+/// (`"rapier_contacts": "soft"`, one sweep per substep as before), everything else the default:
+/// on the robots that walk on the floor with one contact model's frame in their plane, and on
+/// Humanoid, the median, p95 and qvel RMS/std all fall (Hopper-v4 1.6e-4 -> 2.4e-5, Walker2d-v4
+/// 8.7e-4 -> 3.7e-4, HalfCheetah-v4 6.9e-3 -> 6.4e-4, Humanoid-v4 4.7e-3 -> 9.1e-4; measured
+/// 2026-12-24). Ant's median rises (6.3e-3 -> 8.8e-3, p95 2.7e-2 -> 2.2e-2): not asserted here.
+#[test]
+fn mujocos_contact_rows_beat_rapiers_contacts() {
+    for id in ["Hopper-v4", "Walker2d-v4", "HalfCheetah-v4", "Humanoid-v4"] {
+        let mujoco = report(id, json!({}));
+        let soft = report(id, json!({"rapier_contacts": "soft", "rapier_iterations": 1}));
+        assert!(
+            mujoco.qpos_err_median < soft.qpos_err_median / 1.5
+                && mujoco.qpos_err_p95 < soft.qpos_err_p95
+                && mujoco.qvel_norm_rms < soft.qvel_norm_rms / 1.5,
             "{id}: {mujoco:?} against {soft:?}"
         );
     }
@@ -209,6 +240,16 @@ fn bad_physics_choices_are_errors() {
     assert!(e.contains("'rapier_constraints'") && e.contains("rapier, mujoco"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_limits": "hard"}));
     assert!(e.contains("'rapier_limits'") && e.contains("soft, mujoco"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_contacts": "hard"}));
+    assert!(e.contains("'rapier_contacts'") && e.contains("soft, mujoco"), "{e}");
+    let e = err("Hopper-v4", json!({"rapier_contacts": "mujoco"}));
+    assert!(e.contains("'rapier_contacts'") && e.contains("rapier"), "{e}");
+    let e = err("Hopper-v4", json!({"rapier_iterations": 4}));
+    assert!(e.contains("'rapier_iterations'") && e.contains("rapier"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_iterations": 0}));
+    assert!(e.contains("'rapier_iterations'") && e.contains("positive integer"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_substeps": 1_000_000_000_000u64}));
+    assert!(e.contains("'rapier_substeps'") && e.contains("at most 10000"), "{e}");
 }
 
 /// An env on rapier is a full env: reset is seeded, a clone steps as the original does (its

@@ -24,9 +24,9 @@ JNT = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
 # MuJoCo's, but chosen per robot on the replay grid of the committed traces (docs/measurements.md,
 # 2026-12-24, "rapier substeps and positions"), and kept here so a regenerated sidecar keeps it.
 RAPIER = {
-    "hopper": (4, "trapezoid"), "walker2d": (2, "trapezoid"), "walker2d_v5": (2, "trapezoid"),
-    "swimmer": (4, "trapezoid"), "inverted_pendulum": (8, "trapezoid"), "ant": (8, "trapezoid"),
-    "humanoid": (16, "trapezoid"), "half_cheetah": (1, "euler"),
+    "hopper": (4, 4, "trapezoid"), "walker2d": (2, 10, "trapezoid"), "walker2d_v5": (2, 4, "trapezoid"),
+    "swimmer": (4, 1, "trapezoid"), "inverted_pendulum": (8, 1, "trapezoid"), "ant": (8, 1, "trapezoid"),
+    "humanoid": (16, 10, "trapezoid"), "half_cheetah": (1, 10, "euler"),
 }
 
 
@@ -173,8 +173,8 @@ def main():
          f"iterations = {o.iterations}", f"tolerance = {r(o.tolerance)}",
          f'solver = "{ {0: "pgs", 1: "cg", 2: "newton"}[int(o.solver)] }"', ""]
     if robot in RAPIER:
-        substeps, positions = RAPIER[robot]
-        t += ["[rapier]", f"substeps = {substeps}", f'positions = "{positions}"', ""]
+        substeps, iterations, positions = RAPIER[robot]
+        t += ["[rapier]", f"substeps = {substeps}", f"iterations = {iterations}", f'positions = "{positions}"', ""]
     for j in range(m.njnt):
         d = m.jnt_dofadr[j]
         t += ["[[joint]]", f'name = "{jnt_name(j)}"', f'type = "{JNT[m.jnt_type[j]]}"',

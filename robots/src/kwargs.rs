@@ -5,6 +5,10 @@ use crate::env::EnvError;
 use serde_json::{Map, Value};
 use std::collections::BTreeSet;
 
+/// The largest `rapier_substeps` and `rapier_iterations` taken: each is a pass over the robot
+/// per step (the robots use 1-16), and a step must end.
+pub const MAX_RAPIER_COUNT: usize = 10_000;
+
 /// The largest reset noise scale an env takes ([`Kwargs::noise_scale`]).
 pub const MAX_NOISE_SCALE: f64 = 1e100;
 
@@ -123,37 +127,54 @@ impl<'a> Kwargs<'a> {
     }
     /// The engine that steps the env, which every env takes: `physics` ("mujoco", the default, or
     /// "rapier") and, with rapier, `rapier_substeps` (solver substeps per timestep; default by
-    /// the model's integrator, `sim::rapier::default_substeps`) and `rapier_coriolis`
+    /// the model's integrator, `sim::rapier::default_substeps`), `rapier_iterations` (the
+    /// solver's Gauss-Seidel sweeps per substep; default the model's, `sim::rapier::default_iterations`), `rapier_coriolis`
     /// ("explicit", the default, or "implicit", rapier's own: `sim::rapier::Coriolis`) and
     /// `rapier_positions` ("euler" or "trapezoid"; default by the model's integrator,
     /// `sim::rapier::default_positions`) and `rapier_constraints` ("rapier", the default, or
     /// "mujoco": the MuJoCo engine's constraint forces, a diagnostic, `sim::rapier::Constraints`)
-    /// and `rapier_limits` ("soft", the default, or "mujoco": `sim::rapier::Limits`).
+    /// and `rapier_limits` ("soft" or "mujoco", the default: `sim::rapier::Limits`) and
+    /// `rapier_contacts` ("soft" or "mujoco", the default: `sim::rapier::Contacts`).
     pub fn engine_options(&mut self) -> Result<sim::EngineOptions, EnvError> {
         let physics = match self.string("physics")? {
             None => sim::Physics::Mujoco,
             Some(s) => s.parse().map_err(|msg: String| self.err("physics", msg))?,
         };
-        let rapier_substeps = match self.map.get("rapier_substeps") {
-            None => None,
-            Some(_) if physics != sim::Physics::Rapier => {
-                return Err(self.err("rapier_substeps", "only with \"physics\": \"rapier\""));
-            }
-            Some(_) => Some(self.usize("rapier_substeps", 1)?),
-        };
-        self.used.insert("rapier_substeps".into());
+        let rapier_substeps = self.rapier_count("rapier_substeps", physics)?;
+        let rapier_iterations = self.rapier_count("rapier_iterations", physics)?;
         let rapier_coriolis = self.rapier_option("rapier_coriolis", physics)?.unwrap_or_default();
         let rapier_positions = self.rapier_option("rapier_positions", physics)?;
         let rapier_constraints = self.rapier_option("rapier_constraints", physics)?.unwrap_or_default();
         let rapier_limits = self.rapier_option("rapier_limits", physics)?.unwrap_or_default();
+        let rapier_contacts = self.rapier_option("rapier_contacts", physics)?.unwrap_or_default();
         Ok(sim::EngineOptions {
             physics,
             rapier_substeps,
+            rapier_iterations,
             rapier_coriolis,
             rapier_positions,
             rapier_constraints,
             rapier_limits,
+            rapier_contacts,
         })
+    }
+    /// A count the rapier engine takes (`rapier_substeps`, `rapier_iterations`): `None` when
+    /// absent, an error naming the key when given without `"physics": "rapier"`, not a positive
+    /// integer or above [`MAX_RAPIER_COUNT`].
+    fn rapier_count(&mut self, key: &str, physics: sim::Physics) -> Result<Option<usize>, EnvError> {
+        let given = self.map.contains_key(key);
+        self.used.insert(key.into());
+        match given {
+            false => Ok(None),
+            true if physics != sim::Physics::Rapier => Err(self.err(key, "only with \"physics\": \"rapier\"")),
+            true => match self.usize(key, 1)? {
+                n if n > MAX_RAPIER_COUNT => Err(self.err(
+                    key,
+                    format!("expected at most {MAX_RAPIER_COUNT} (each is a pass over the robot per step), got {n}"),
+                )),
+                n => Ok(Some(n)),
+            },
+        }
     }
     /// A named setting of the rapier engine (`key` as a string, parsed by `T`'s `FromStr`): `None`
     /// when absent, an error naming the key when given without `"physics": "rapier"` or with a

@@ -21,7 +21,10 @@
 //! and Euler positions and keep their hashes; the defaults' were generated then (HalfCheetah's
 //! and InvertedPendulum's kept theirs where their settings did not change). With patch 0003 the engine makes MuJoCo's
 //! joint-limit rows by default: the upstream cases say `"rapier_limits": "soft"` and keep their
-//! hashes; the defaults' were generated then.
+//! hashes; the defaults' were generated then. With patch 0004 the engine makes MuJoCo's contact
+//! rows and the robots have their own sweeps per substep by default: the upstream cases say
+//! `"rapier_contacts": "soft", "rapier_iterations": 1` and keep their hashes; the defaults' were
+//! generated then.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -157,88 +160,88 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Humanoid-v5", r#"{}"#, 0x8324a869392bb776),
     (
         "Hopper-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xbf52d535b41c5d29,
     ),
     (
         "Hopper-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x179387992de15c89,
     ),
     (
         "Walker2d-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xfcaaf1719cd56aa2,
     ),
     (
         "Walker2d-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x32fe3937ba7e6688,
     ),
     (
         "InvertedPendulum-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x46a78798305d135c,
     ),
     (
         "InvertedPendulum-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x11c6155a05edda63,
     ),
     (
         "Swimmer-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xe089ec02bb49ddb9,
     ),
     (
         "Swimmer-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x8c558999cea23d2f,
     ),
     (
         "HalfCheetah-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xd1cc618cff799190,
     ),
     (
         "HalfCheetah-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x2e1f66c5eb64b5ee,
     ),
     (
         "Ant-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xc228920d82553bce,
     ),
     (
         "Ant-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x91c1bf09daf1ecc7,
     ),
     (
         "Humanoid-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x92670dfcf5be10fd,
     ),
     (
         "Humanoid-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xc9d276ab53f5d9a8,
     ),
-    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0x639069d99c4b28e9),
-    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0xa36f15e40f93bae3),
-    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0xfdacab0fc8cd5298),
-    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0xbea3b9a829a898f8),
+    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0x0a5476f85e67a2c9),
+    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x42ce720c6ae220f9),
+    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0xc887f318a400bcec),
+    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0x4ae924df7b31f65c),
     ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0xae62c3e58f04c477),
     ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0xc8657616e5d354e0),
     ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0xf258374ed13e1daf),
     ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0xf7f1011029b2f7a1),
-    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x6666b30731b27ee7),
-    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0x97590fc7c7e8e4ad),
-    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x1397a4c79bc64d50),
-    ("Ant-v5", r#"{"physics": "rapier"}"#, 0xe285c30c025ce9df),
-    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0xd02339e9e5212a61),
-    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x83b8401be6fe75da),
+    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x5b5b9cca0b1cc249),
+    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0xc681bd0428a875c7),
+    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x4e0e004b9a28e63e),
+    ("Ant-v5", r#"{"physics": "rapier"}"#, 0xac1e01b6de4fd194),
+    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0xa8ce9d2abae18f5e),
+    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x5d729d2813a2475c),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0x128a3954245115e5),
     ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x8697e90bd3cadcb4),
     ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xb7fee81ca586fbde),
@@ -288,15 +291,16 @@ fn print_golden_hashes() {
     }
 }
 
-/// rapier's own integration, unpatched in effect (vendor patches 0001-0003 switched off): the
-/// semi-implicit velocity-product forces, Euler positions and rapier's soft limit rows, with the
+/// rapier's own integration, unpatched in effect (vendor patches 0001-0004 switched off): the
+/// semi-implicit velocity-product forces, Euler positions, rapier's soft limit rows and its
+/// contact constraints with one sweep per substep, with the
 /// substeps the engine took by default before the robots had their own (16 for RK4, 1 for
 /// MuJoCo's Euler).
 fn upstream_rapier(id: &str) -> &'static str {
     if id.starts_with("HalfCheetah") {
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler", "rapier_limits": "soft"}"#
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#
     } else {
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft"}"#
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#
     }
 }
 

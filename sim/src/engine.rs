@@ -5,7 +5,10 @@
 use crate::data::Data;
 use crate::derived::{self, Derived};
 use crate::model::Model;
-use crate::rapier::{default_positions, default_substeps, Constraints, Coriolis, Limits, Positions, RapierEngine};
+use crate::rapier::{
+    default_iterations, default_positions, default_substeps, Constraints, Contacts, Coriolis, Limits, Positions,
+    RapierEngine,
+};
 use crate::SimError;
 
 /// Which engine steps a simulation (the env keyword parameter `physics`).
@@ -49,12 +52,17 @@ impl std::str::FromStr for Physics {
 pub struct EngineOptions {
     pub physics: Physics,
     pub rapier_substeps: Option<usize>,
+    /// Gauss-Seidel sweeps over the constraints per substep (`None`: the model's,
+    /// [`crate::rapier::default_iterations`]).
+    pub rapier_iterations: Option<usize>,
     pub rapier_coriolis: Coriolis,
     pub rapier_positions: Option<Positions>,
     /// Where rapier's constraint forces come from ([`Constraints::Mujoco`]: a diagnostic).
     pub rapier_constraints: Constraints,
     /// How rapier's joint-limit rows are made.
     pub rapier_limits: Limits,
+    /// How rapier's contact rows are made.
+    pub rapier_contacts: Contacts,
 }
 
 /// The engine of one simulation. Cloning gives an independent copy of its state.
@@ -135,9 +143,11 @@ impl Engine {
 fn rapier_world(model: &Model, options: &EngineOptions) -> Result<RapierEngine, SimError> {
     let n = options.rapier_substeps.unwrap_or_else(|| default_substeps(model));
     let mut world = RapierEngine::new(model, n)?;
+    world.set_iterations(options.rapier_iterations.unwrap_or_else(|| default_iterations(model)));
     world.set_coriolis(options.rapier_coriolis);
     world.set_positions(options.rapier_positions.unwrap_or_else(|| default_positions(model)));
     world.set_limits(model, options.rapier_limits);
+    world.set_contacts(model, options.rapier_contacts);
     world.set_constraints(model, options.rapier_constraints);
     Ok(world)
 }

@@ -52,6 +52,7 @@ pub struct Options {
 #[derive(Debug, Clone, Copy, Default)]
 pub struct RapierDefaults {
     pub substeps: Option<usize>,
+    pub iterations: Option<usize>,
     pub positions: Option<crate::rapier::Positions>,
 }
 

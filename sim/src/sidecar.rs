@@ -23,13 +23,15 @@ pub struct Sidecar {
 }
 
 /// How the rapier engine steps the model when the env's keywords do not say: its substeps per
-/// timestep and its position integration ("euler" or "trapezoid"), chosen per robot on the
+/// timestep, its Gauss-Seidel sweeps per substep and its position integration ("euler" or
+/// "trapezoid"), chosen per robot on the
 /// replay grid of the committed traces (docs/measurements.md). Either may be left out: then the
 /// integrator's default (`sim::rapier::default_substeps`).
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RapierSpec {
     pub substeps: Option<usize>,
+    pub iterations: Option<usize>,
     pub positions: Option<String>,
 }
 

@@ -165,11 +165,14 @@ fn rapier_defaults(side: &Sidecar, at: Origin) -> Result<crate::model::RapierDef
     if r.substeps == Some(0) {
         return Err(at.sidecar("rapier.substeps must be at least 1".into()));
     }
+    if r.iterations == Some(0) {
+        return Err(at.sidecar("rapier.iterations must be at least 1".into()));
+    }
     let positions = match &r.positions {
         None => None,
         Some(p) => Some(p.parse().map_err(|msg: String| at.sidecar(format!("rapier.positions: {msg}")))?),
     };
-    Ok(crate::model::RapierDefaults { substeps: r.substeps, positions })
+    Ok(crate::model::RapierDefaults { substeps: r.substeps, iterations: r.iterations, positions })
 }
 
 /// The URDF's link tree: each link's parent joint, and MuJoCo's body order (world first, then

@@ -3,7 +3,7 @@
 
 use super::RapierEngine;
 use crate::model::{Joint, JointKind, Model};
-use rapier3d_f64::prelude::{GenericJoint, JointAxesMask, LimitImpedance};
+use rapier3d_f64::prelude::{ContactImpedance, GenericJoint, JointAxesMask, LimitImpedance};
 
 /// The source of the constraint forces. [`Constraints::Mujoco`] is a measuring instrument, not
 /// a physics: each step the MuJoCo engine's forward pass at the step's start state gives its
@@ -67,7 +67,65 @@ impl std::str::FromStr for Limits {
     }
 }
 
+/// How rapier's contact rows are made: rapier's (speculative rows, a spring-damper softness
+/// mapped from solref/solimp, a circular friction cap) or MuJoCo's (vendor patch 0004,
+/// `Collider::set_contact_impedance`: per point, unilateral rows along the edges of the
+/// pyramidal friction cone, impedance d(r), regulariser R and reference acceleration aref,
+/// active within the pair's margin).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Contacts {
+    /// rapier's contact constraints.
+    Soft,
+    /// MuJoCo's rows: the engine's default, closer to MuJoCo on every contact task but Ant's
+    /// median (docs/measurements.md 2026-12-24, "MuJoCo's contact rows").
+    #[default]
+    Mujoco,
+}
+
+impl Contacts {
+    /// The names the keyword parameter takes.
+    pub const NAMES: [&'static str; 2] = ["soft", "mujoco"];
+}
+
+impl std::str::FromStr for Contacts {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "soft" => Ok(Contacts::Soft),
+            "mujoco" => Ok(Contacts::Mujoco),
+            _ => Err(format!("unknown contact rows '{s}' (expected one of {})", Contacts::NAMES.join(", "))),
+        }
+    }
+}
+
 impl RapierEngine {
+    /// Make the contact rows as `contacts` says (every collider). MuJoCo's rows take each geom's
+    /// solref, solimp and `margin - gap` (mixed per pair in rapier as MuJoCo mixes them), its
+    /// body's translational `invweight0` (the ground's is 0) and the model's impratio; the
+    /// margin takes the place of rapier's contact skin.
+    pub fn set_contacts(&mut self, model: &Model, contacts: Contacts) {
+        for (g, (_, c)) in model.geoms.iter().zip(self.robot.colliders.iter_mut()) {
+            match contacts {
+                Contacts::Soft => {
+                    c.set_contact_impedance(None);
+                    c.set_contact_skin(g.margin - g.gap);
+                }
+                Contacts::Mujoco => {
+                    c.set_contact_skin(0.0);
+                    c.set_contact_impedance(Some(ContactImpedance {
+                        solref: g.solref,
+                        solimp: g.solimp,
+                        margin: g.margin - g.gap,
+                        min_timeconst: 2.0 * model.opt.timestep,
+                        inv_weight: if g.body == 0 { 0.0 } else { model.bodies[g.body].invweight0[0] },
+                        impratio: model.opt.impratio,
+                        frictionless: g.condim == 1,
+                    }));
+                }
+            }
+        }
+    }
+
     /// Make the joint-limit rows as `limits` says (every limited hinge and slide).
     pub fn set_limits(&mut self, model: &Model, limits: Limits) {
         for j in model.joints.iter().filter(|j| j.limited && j.kind != JointKind::Free) {
@@ -205,5 +263,55 @@ mod tests {
         let (dq, dv) = error(Limits::Soft);
         eprintln!("rapier's soft row: qpos {dq:.2e}, qvel {dv:.2e}");
         assert!(dv > 1e-4, "rapier's soft row is not MuJoCo's: qvel {dv:e}");
+    }
+}
+
+#[cfg(test)]
+mod contact_tests {
+    use super::super::testing::{max_difference, robot};
+    use super::{Contacts, Limits};
+
+    /// With MuJoCo's contact rows (vendor patch 0004), one rapier substep of HalfCheetah with
+    /// both feet in the floor (two contacts, eight pyramid edges; the model's damping zeroed, as
+    /// for the limit rows, and no joint past its limit) is the MuJoCo engine's Euler step once
+    /// the sweeps converge: measured 1.3e-2 / 7.1e-4 / 4.0e-8 / 2.2e-12 in qpos after 1 / 10 /
+    /// 100 / 1000 sweeps (the edges are nearly parallel rows, which Gauss-Seidel converges on
+    /// slowly); rapier's own rows 2.5e-2.
+    #[test]
+    fn mujoco_contact_rows_give_mujocos_euler_step() {
+        let mut m = robot("half_cheetah");
+        m.dof_damping.iter_mut().for_each(|d| *d = 0.0);
+        let mut qpos = m.qpos0.clone();
+        qpos[1] -= 0.15;
+        let qvel: Vec<f64> = (0..m.nv).map(|k| 0.3 * (1.7 * k as f64).cos()).collect();
+        let ctrl: Vec<f64> = (0..m.nu()).map(|k| 0.8 * (2.3 * k as f64).sin()).collect();
+        let mut d = crate::Data::new(&m);
+        crate::mujoco::set_state(&m, &mut d, &qpos, &qvel).expect("state");
+        d.ctrl.copy_from_slice(&ctrl);
+        crate::mujoco::step(&m, &mut d);
+        let contacts = d.contacts.len();
+        let limits = (0..d.efc.n).filter(|&i| d.efc.kind[i] == crate::data::RowKind::Limit).count();
+        let pushed = d.qfrc_constraint.iter().map(|f| f.abs()).fold(0.0, f64::max);
+        eprintln!("{contacts} contacts, {limits} limit rows, {} rows, |qfrc_constraint| {pushed:.1}", d.efc.n);
+        assert!(contacts > 0 && limits == 0, "{contacts} contacts, {limits} limit rows");
+        let error = |contacts: Contacts, iterations: usize| -> (f64, f64) {
+            let mut r = super::super::RapierEngine::new(&m, 1).expect("rapier engine");
+            r.set_limits(&m, Limits::Mujoco);
+            r.set_contacts(&m, contacts);
+            r.set_iterations(iterations);
+            r.set_state(&m, &qpos, &qvel);
+            r.step(&m, &ctrl);
+            let (mut q, mut v) = (qpos.clone(), qvel.clone());
+            r.state(&m, &mut q, &mut v);
+            (max_difference(&q, &d.qpos), max_difference(&v, &d.qvel))
+        };
+        for it in [1, 10, 100, 1000] {
+            let (dq, dv) = error(Contacts::Mujoco, it);
+            eprintln!("MuJoCo's rows, {it} sweeps: qpos {dq:.2e}, qvel {dv:.2e}");
+        }
+        let (dq, dv) = error(Contacts::Soft, 1000);
+        eprintln!("rapier's rows: qpos {dq:.2e}, qvel {dv:.2e}");
+        let (dq, dv) = error(Contacts::Mujoco, 1000);
+        assert!(dq < 1e-10 && dv < 1e-8, "qpos {dq:e}, qvel {dv:e} from the MuJoCo engine");
     }
 }

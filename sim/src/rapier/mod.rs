@@ -39,7 +39,7 @@ mod state;
 mod step;
 
 pub use bridge::RapierRobot;
-pub use constraints::{Constraints, Limits};
+pub use constraints::{Constraints, Contacts, Limits};
 use softness::contact_softness;
 pub use softness::softness;
 
@@ -54,6 +54,13 @@ pub fn default_substeps(model: &Model) -> usize {
         crate::model::Integrator::Euler => 1,
         crate::model::Integrator::Rk4 => 16,
     })
+}
+
+/// Gauss-Seidel sweeps over the constraints per substep: the model's own (its sidecar's
+/// `[rapier]` table), else rapier's default of one. MuJoCo's rows (`Limits::Mujoco`) couple
+/// through the mass matrix, and their impulses reach MuJoCo's only as the sweeps converge.
+pub fn default_iterations(model: &Model) -> usize {
+    model.rapier.iterations.unwrap_or(1)
 }
 
 /// How the multibody integrates its velocity-product forces (Coriolis, centrifugal,
@@ -195,6 +202,11 @@ impl RapierEngine {
         if let Some(mb) = self.robot.multibody.and_then(|i| self.robot.multibodies.get_multibody_mut(i)) {
             mb.set_explicit_coriolis(coriolis == Coriolis::Explicit);
         }
+    }
+
+    /// Sweep the constraints `iterations` times per substep (at least once).
+    pub fn set_iterations(&mut self, iterations: usize) {
+        self.params.num_internal_pgs_iterations = iterations.max(1);
     }
 
     /// Move the robot's coordinates as `positions` says (every multibody).

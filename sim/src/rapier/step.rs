@@ -203,3 +203,40 @@ mod tests {
         assert!(ours > 5.0, "rapier's ankle leaves its violated limit at {ours} rad/s");
     }
 }
+
+#[cfg(test)]
+mod free_flight_tests {
+    use super::super::testing::{airborne_state, max_difference, robot};
+    use super::super::Positions;
+    use super::RapierEngine;
+
+    /// The robots with a free root in free flight (every joint inside its range, every dof
+    /// moving, random controls) on MuJoCo's Euler integrator: one rapier substep with Euler
+    /// positions is the MuJoCo engine's step. Measured: Ant 1.3e-13 / 2.7e-11 in qpos / qvel;
+    /// Humanoid 5.6e-8 / 2.0e-5, the residual on the root's vertical velocity (not yet
+    /// explained; asserted at 10x). Issue 44, item 5.
+    #[test]
+    fn free_flight_is_mujocos_euler_step() {
+        for (name, qpos_bound, qvel_bound) in [("ant", 1e-10, 1e-9), ("humanoid", 6e-7, 2e-4)] {
+            let mut m = robot(name);
+            m.opt.integrator = crate::model::Integrator::Euler;
+            let (qpos, qvel) = airborne_state(&m);
+            let ctrl: Vec<f64> = (0..m.nu()).map(|k| 0.9 * (2.1 * k as f64).sin()).collect();
+            let mut d = crate::Data::new(&m);
+            crate::mujoco::set_state(&m, &mut d, &qpos, &qvel).expect("state");
+            d.ctrl.copy_from_slice(&ctrl);
+            crate::mujoco::step(&m, &mut d);
+            assert_eq!(d.efc.n, 0, "{name}: no constraint row in the air");
+            let mut r = RapierEngine::new(&m, 1).expect("rapier engine");
+            r.set_positions(Positions::Euler);
+            r.set_state(&m, &qpos, &qvel);
+            r.step(&m, &ctrl);
+            let (mut q, mut v) = (qpos.clone(), qvel.clone());
+            r.state(&m, &mut q, &mut v);
+            let dq = max_difference(&q, &d.qpos);
+            let dv = max_difference(&v, &d.qvel);
+            eprintln!("{name} in the air: qpos {dq:.2e}, qvel {dv:.2e} from the MuJoCo engine's Euler step");
+            assert!(dq < qpos_bound && dv < qvel_bound, "{name}: qpos {dq:e}, qvel {dv:e}");
+        }
+    }
+}
