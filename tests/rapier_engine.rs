@@ -39,20 +39,20 @@ fn report(id: &str, extra: serde_json::Value) -> Fidelity {
 const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
     // 8 substeps, trapezoid.
     ("InvertedPendulum-v4", 2.63e-05, 1.77e-03, 3.37e-05, 0.0382),
-    // 4 substeps, 4 sweeps, trapezoid (rapier's contacts before: 1.6e-4, 2.1e-3, 9.7e-7, 0.067).
-    ("Hopper-v4", 2.39e-05, 2.24e-04, 9.73e-07, 0.00763),
-    // 2 substeps, 10 sweeps, trapezoid (rapier's contacts: 8.7e-4, 1.5e-2, 7.3e-5, 0.062).
-    ("Walker2d-v4", 3.67e-04, 4.98e-03, 7.26e-05, 0.0164),
+    // 4 substeps, 4 sweeps, trapezoid (rapier's contacts: 1.2e-4, 2.2e-3, 9.7e-7, 0.068).
+    ("Hopper-v4", 2.18e-06, 8.95e-05, 9.73e-07, 0.00437),
+    // 2 substeps, 10 sweeps, trapezoid (rapier's contacts: 8.2e-4, 1.5e-2, 7.3e-5, 0.062).
+    ("Walker2d-v4", 3.42e-04, 4.56e-03, 7.26e-05, 0.0161),
     // 1 substep, 10 sweeps, Euler positions: constraint-free, MuJoCo's Euler to round-off (3.4e-3
-    // with rapier's semi-implicit Coriolis); rapier's contacts: 6.9e-3, 5.1e-2, 0.139.
-    ("HalfCheetah-v4", 6.44e-04, 2.70e-02, 3.31e-11, 0.043),
+    // with rapier's semi-implicit Coriolis); rapier's contacts: 6.4e-3, 4.9e-2, 0.135.
+    ("HalfCheetah-v4", 4.49e-04, 2.41e-02, 2.42e-11, 0.0374),
     // 4 substeps, trapezoid; fluid forces from MuJoCo's model, held over the timestep.
     ("Swimmer-v4", 1.96e-04, 1.36e-03, 1.89e-04, 0.013),
     // Free roots: rapier's free root at the torso's centre of mass. Ant: 8 substeps, 1 sweep,
-    // trapezoid (rapier's contacts: 6.3e-3, 2.7e-2, 2.8e-3, 0.192); Humanoid: 16 substeps, 10
-    // sweeps, trapezoid (rapier's contacts: 4.7e-3, 2.3e-2, 4.3e-4, 0.125).
-    ("Ant-v4", 8.82e-03, 2.17e-02, 4.25e-03, 0.205),
-    ("Humanoid-v4", 9.08e-04, 6.43e-03, 4.32e-04, 0.0322),
+    // trapezoid (rapier's contacts: 6.6e-3, 2.7e-2, 2.8e-3, 0.184); Humanoid: 16 substeps, 30
+    // sweeps, trapezoid (rapier's contacts: 4.8e-3, 2.4e-2, 4.3e-4, 0.125).
+    ("Ant-v4", 3.99e-03, 1.77e-02, 1.10e-03, 0.109),
+    ("Humanoid-v4", 5.33e-04, 2.33e-03, 4.32e-04, 0.0224),
 ];
 
 /// Each id within 2x its measured figures (the errors are deterministic; 2x leaves room for a
@@ -93,10 +93,8 @@ fn hopper_meets_the_one_step_targets() {
 /// Ant's observation with contact forces (`use_contact_forces`) on rapier: cfrc_ext comes from
 /// rapier's contact impulses, on the bodies MuJoCo has them on. Measured 2026-12-24 on the
 /// committed trace (40,320 entries), as (non-zero in both, in MuJoCo's only, in rapier's only,
-/// cosine similarity): rapier's contacts (`"rapier_contacts": "soft"`) 1,932, 108, 1,296, 0.67
-/// (its speculative rows touch down in more lines); MuJoCo's rows 1,085, 955, 613, 0.53: they
-/// act only within Ant's 1 cm margin, where MuJoCo makes a contact for each end of a leg's
-/// capsule and parry's capsule-plane manifold has one point for a tilted capsule (issue 44).
+/// cosine similarity): rapier's contacts (`"rapier_contacts": "soft"`) 1,980, 60, 1,350, 0.69
+/// (its speculative rows touch down in more lines); MuJoCo's rows 1,889, 151, 625, 0.79.
 #[test]
 fn ant_contact_forces_come_from_rapier_contacts() {
     let path = format!("{}/tests/data/Ant-v4.contact_forces.trace.jsonl.gz", env!("CARGO_MANIFEST_DIR"));
@@ -127,7 +125,7 @@ fn ant_contact_forces_come_from_rapier_contacts() {
         eprintln!(
             "Ant-v4 cfrc_ext on rapier ({contacts} contacts): both {both}, MuJoCo only {theirs_only}, rapier only {ours_only}; cosine {cosine:.3}"
         );
-        let (ratio, least_cosine) = if contacts == "soft" { (5, 0.5) } else { (1, 0.45) };
+        let (ratio, least_cosine) = if contacts == "soft" { (5, 0.5) } else { (5, 0.6) };
         assert!(
             both > ratio * theirs_only.max(1) && cosine > least_cosine,
             "{contacts}: {both} {theirs_only} {ours_only} {cosine}"
@@ -152,8 +150,8 @@ fn half_cheetah_is_mujocos_euler_where_nothing_touches() {
 /// step too) replays real MuJoCo's trace to round-off on every line (measured median 1.3e-11,
 /// p95 7.5e-11), where rapier's own constraints left 7.2e-3; Hopper's median is 5.8e-6 (RK4
 /// re-evaluates the forces within the step, the diagnostic holds them), and with MuJoCo's rows
-/// inside rapier (patches 0003, 0004) the engine's own is within 5x of it (2.4e-5; rapier's
-/// soft rows left 1.9e-4).
+/// inside rapier (patches 0003, 0004), made at every substep as RK4 remakes them at every stage,
+/// the engine's own is below it (2.2e-6; rapier's soft rows left 1.9e-4).
 #[test]
 fn mujocos_constraint_forces_leave_only_the_integration_error() {
     let cheetah = report("HalfCheetah-v4", json!({"rapier_constraints": "mujoco"}));
@@ -181,8 +179,8 @@ fn substeps_and_positions_are_parameters() {
 }
 
 /// MuJoCo's joint-limit rows (vendor patch 0003, the default) against rapier's soft rows
-/// (`"rapier_limits": "soft"`), everything else the default: Ant-v4's median 2.3e-2 -> 8.8e-3
-/// and p95 3.9e-2 -> 2.2e-2, Walker2d-v4's 1.9e-3 -> 3.7e-4 (measured 2026-12-24).
+/// (`"rapier_limits": "soft"`), everything else the default: Ant-v4's median 2.2e-2 -> 4.0e-3
+/// and p95 3.9e-2 -> 1.8e-2, Walker2d-v4's 1.8e-3 -> 3.4e-4 (measured 2026-12-24).
 #[test]
 fn mujocos_limit_rows_beat_rapiers_soft_rows() {
     for id in ["Ant-v4", "Walker2d-v4"] {
@@ -197,13 +195,12 @@ fn mujocos_limit_rows_beat_rapiers_soft_rows() {
 
 /// MuJoCo's contact rows (vendor patch 0004, the default) against rapier's contact constraints
 /// (`"rapier_contacts": "soft"`, one sweep per substep as before), everything else the default:
-/// on the robots that walk on the floor with one contact model's frame in their plane, and on
-/// Humanoid, the median, p95 and qvel RMS/std all fall (Hopper-v4 1.6e-4 -> 2.4e-5, Walker2d-v4
-/// 8.7e-4 -> 3.7e-4, HalfCheetah-v4 6.9e-3 -> 6.4e-4, Humanoid-v4 4.7e-3 -> 9.1e-4; measured
-/// 2026-12-24). Ant's median rises (6.3e-3 -> 8.8e-3, p95 2.7e-2 -> 2.2e-2): not asserted here.
+/// on every robot with contacts the median, p95 and qvel RMS/std all fall (Hopper-v4 1.2e-4 ->
+/// 2.2e-6, Walker2d-v4 8.2e-4 -> 3.4e-4, HalfCheetah-v4 6.4e-3 -> 4.5e-4, Ant-v4 6.6e-3 -> 4.0e-3,
+/// Humanoid-v4 4.8e-3 -> 5.3e-4; measured 2026-12-24).
 #[test]
 fn mujocos_contact_rows_beat_rapiers_contacts() {
-    for id in ["Hopper-v4", "Walker2d-v4", "HalfCheetah-v4", "Humanoid-v4"] {
+    for id in ["Hopper-v4", "Walker2d-v4", "HalfCheetah-v4", "Ant-v4", "Humanoid-v4"] {
         let mujoco = report(id, json!({}));
         let soft = report(id, json!({"rapier_contacts": "soft", "rapier_iterations": 1}));
         assert!(

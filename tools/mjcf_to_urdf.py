@@ -26,7 +26,7 @@ JNT = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
 RAPIER = {
     "hopper": (4, 4, "trapezoid"), "walker2d": (2, 10, "trapezoid"), "walker2d_v5": (2, 4, "trapezoid"),
     "swimmer": (4, 1, "trapezoid"), "inverted_pendulum": (8, 1, "trapezoid"), "ant": (8, 1, "trapezoid"),
-    "humanoid": (16, 10, "trapezoid"), "half_cheetah": (1, 10, "euler"),
+    "humanoid": (16, 30, "trapezoid"), "half_cheetah": (1, 10, "euler"),
 }
 
 

@@ -24,7 +24,8 @@
 //! hashes; the defaults' were generated then. With patch 0004 the engine makes MuJoCo's contact
 //! rows and the robots have their own sweeps per substep by default: the upstream cases say
 //! `"rapier_contacts": "soft", "rapier_iterations": 1` and keep their hashes; the defaults' were
-//! generated then.
+//! generated then, and again when a pair's contact margin became the sum of its geoms' (as
+//! MuJoCo's) and a set state began to build the rapier world again (Hopper, Ant, Humanoid).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -228,8 +229,8 @@ const GOLDEN: &[(&str, &str, u64)] = &[
         r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xc9d276ab53f5d9a8,
     ),
-    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0x0a5476f85e67a2c9),
-    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x42ce720c6ae220f9),
+    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0x52d33bc36a9329c2),
+    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x89698ffeca14d054),
     ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0xc887f318a400bcec),
     ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0x4ae924df7b31f65c),
     ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0xae62c3e58f04c477),
@@ -238,10 +239,10 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0xf7f1011029b2f7a1),
     ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x5b5b9cca0b1cc249),
     ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0xc681bd0428a875c7),
-    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x4e0e004b9a28e63e),
-    ("Ant-v5", r#"{"physics": "rapier"}"#, 0xac1e01b6de4fd194),
-    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0xa8ce9d2abae18f5e),
-    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x5d729d2813a2475c),
+    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x06d608faa0e8e3d5),
+    ("Ant-v5", r#"{"physics": "rapier"}"#, 0x159a4e441694202a),
+    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x4993ace26daf809d),
+    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x6eefecd9f6597621),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0x128a3954245115e5),
     ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x8697e90bd3cadcb4),
     ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xb7fee81ca586fbde),

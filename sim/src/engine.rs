@@ -93,10 +93,16 @@ impl Engine {
         }
     }
 
-    /// Set the state and everything derived from it (MuJoCo's `set_state` + `mj_forward`).
+    /// Set the state and everything derived from it (MuJoCo's `set_state` + `mj_forward`). A
+    /// rapier world is built again first: a state set by hand is a jump, across which rapier's
+    /// broad phase and contact manifolds would carry the last state's pairs and points (the
+    /// replay of HalfCheetah's and Walker2d's traces met MuJoCo's contact count in a quarter
+    /// fewer of the states; see `contact_points_are_mujocos_after_a_set_state`), and the next
+    /// step from a state must not depend on the states before it.
     pub fn set_state(&mut self, m: &Model, d: &mut Data, qpos: &[f64], qvel: &[f64]) -> Result<(), SimError> {
         crate::mujoco::set_state(m, d, qpos, qvel)?;
-        if let Engine::Rapier { world, .. } = self {
+        if let Engine::Rapier { world, options } = self {
+            **world = rapier_world(m, options)?;
             world.set_state(m, qpos, qvel);
         }
         Ok(())

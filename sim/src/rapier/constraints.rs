@@ -3,7 +3,7 @@
 
 use super::RapierEngine;
 use crate::model::{Joint, JointKind, Model};
-use rapier3d_f64::prelude::{ContactImpedance, GenericJoint, JointAxesMask, LimitImpedance};
+use rapier3d_f64::prelude::{ContactImpedance, GenericJoint, IntegrationParameters, JointAxesMask, LimitImpedance};
 
 /// The source of the constraint forces. [`Constraints::Mujoco`] is a measuring instrument, not
 /// a physics: each step the MuJoCo engine's forward pass at the step's start state gives its
@@ -104,6 +104,14 @@ impl RapierEngine {
     /// body's translational `invweight0` (the ground's is 0) and the model's impratio; the
     /// margin takes the place of rapier's contact skin.
     pub fn set_contacts(&mut self, model: &Model, contacts: Contacts) {
+        // rapier keeps a manifold's points within its prediction distance: MuJoCo's rows need
+        // every point below its pair's margin (2 cm for Ant), with room to spare.
+        let widest = model.pairs.iter().map(|p| p.margin - p.gap).fold(0.0, f64::max);
+        let default = IntegrationParameters::default().normalized_prediction_distance;
+        self.params.normalized_prediction_distance = match contacts {
+            Contacts::Soft => default,
+            Contacts::Mujoco => default.max(widest + 0.01),
+        };
         for (g, (_, c)) in model.geoms.iter().zip(self.robot.colliders.iter_mut()) {
             match contacts {
                 Contacts::Soft => {

@@ -61,7 +61,9 @@ mod tests {
     use nalgebra::Vector3;
 
     /// At rest on the floor, the contact forces [`RapierEngine::contact_forces`] reads from rapier's
-    /// impulses carry the robot's weight.
+    /// impulses carry the robot's weight: on average over 2 s after 3 s of settling (MuJoCo's
+    /// soft contacts, with one sweep per substep, let a body at rest sway from step to step:
+    /// measured mean within 1e-5 of the weight, single steps within 6%).
     #[test]
     fn contact_forces_carry_the_weight_at_rest() {
         let m = robot("ant");
@@ -73,16 +75,81 @@ mod tests {
         for _ in 0..300 {
             r.step(&m, &vec![0.0; m.nu()]);
         }
-        r.state(&m, &mut d.qpos, &mut d.qvel);
-        crate::kinematics::positions(&m, &mut d);
-        let mut der = Derived::new(&m);
-        crate::derived::subtree_com(&m, &d, &mut der);
-        r.contact_forces(&m, &d, &mut der);
         let weight = m.links.iter().map(|l| l.mass).sum::<f64>() * -m.opt.gravity.z;
-        let f: Vector3<f64> = der.cfrc_ext.iter().map(|f| Vector3::new(f[3], f[4], f[5])).sum();
-        let (fz, fxy) = (f.z, f.x.hypot(f.y));
-        assert!((fz - weight).abs() < 1e-2 * weight && fxy < 1e-2 * weight, "fz {fz} fxy {fxy} weight {weight}");
-        // The feet (the ankles' bodies) carry it, not the torso.
-        assert!(der.cfrc_ext[1].iter().all(|&x| x == 0.0), "{:?}", der.cfrc_ext[1]);
+        let (mut mean, mut worst, n) = (Vector3::zeros(), 0.0_f64, 200);
+        for _ in 0..n {
+            r.state(&m, &mut d.qpos, &mut d.qvel);
+            crate::kinematics::positions(&m, &mut d);
+            r.step(&m, &vec![0.0; m.nu()]);
+            let mut der = Derived::new(&m);
+            crate::derived::subtree_com(&m, &d, &mut der);
+            r.contact_forces(&m, &d, &mut der);
+            let f: Vector3<f64> = der.cfrc_ext.iter().map(|f| Vector3::new(f[3], f[4], f[5])).sum();
+            worst = worst.max((f.z - weight).abs());
+            mean += f / n as f64;
+            // The feet (the ankles' bodies) carry it, not the torso.
+            assert!(der.cfrc_ext[1].iter().all(|&x| x == 0.0), "{:?}", der.cfrc_ext[1]);
+        }
+        let (fz, fxy) = (mean.z, mean.x.hypot(mean.y));
+        eprintln!("mean fz {fz:.4} (weight {weight:.4}), fxy {fxy:.2e}, worst step {worst:.3}");
+        assert!((fz - weight).abs() < 1e-3 * weight && fxy < 1e-2 * weight, "fz {fz} fxy {fxy} weight {weight}");
+        assert!(worst < 0.1 * weight, "a step's fz is {worst} from the weight {weight}");
+    }
+}
+
+#[cfg(test)]
+mod count_tests {
+    use super::super::testing::robot;
+    use crate::engine::{Engine, EngineOptions, Physics};
+
+    /// Rapier's contact points active below their pair's margin are MuJoCo's contacts, state by
+    /// state, after a state is set (a jump: every 10th state of a MuJoCo rollout under periodic
+    /// controls, each set on the same engine): as many on every robot with contacts,
+    /// the margins summed as MuJoCo sums them (Ant's 1 cm geoms make 2 cm pairs). Before the
+    /// world was built again on a set state, HalfCheetah and Walker2d met MuJoCo's count in 102
+    /// and 71 of these 200 states.
+    #[test]
+    fn contact_points_are_mujocos_after_a_set_state() {
+        for name in ["ant", "hopper", "walker2d", "half_cheetah", "humanoid"] {
+            let m = robot(name);
+            let mut d = crate::Data::new(&m);
+            crate::mujoco::set_state(&m, &mut d, &m.qpos0.clone(), &vec![0.0; m.nv]).unwrap();
+            let options = EngineOptions { physics: Physics::Rapier, ..Default::default() };
+            let mut engine = Engine::new(&m, options).expect("rapier engine");
+            let mut ours = crate::Data::new(&m);
+            let (mut same, mut states, mut total) = (0, 0, 0);
+            for t in 0..2000 {
+                for (k, c) in d.ctrl.iter_mut().enumerate() {
+                    *c = (0.37 * t as f64 + 1.3 * k as f64).sin();
+                }
+                crate::mujoco::step(&m, &mut d);
+                if t % 10 != 0 {
+                    continue;
+                }
+                let (q, v) = (d.qpos.clone(), d.qvel.clone());
+                let mut at = crate::Data::new(&m);
+                crate::mujoco::set_state(&m, &mut at, &q, &v).unwrap();
+                crate::mujoco::forward(&m, &mut at);
+                let theirs = at.contacts.iter().filter(|c| c.dist < c.includemargin).count();
+                engine.set_state(&m, &mut ours, &q, &v).unwrap();
+                ours.ctrl.copy_from_slice(&d.ctrl);
+                engine.step(&m, &mut ours);
+                let Engine::Rapier { world, .. } = &engine else { unreachable!() };
+                let mut mine = 0;
+                for pair in world.narrow_phase.contact_pairs() {
+                    let g1 = world.collider_geom[pair.collider1.into_raw_parts().0 as usize];
+                    let g2 = world.collider_geom[pair.collider2.into_raw_parts().0 as usize];
+                    let margin = m.geoms[g1].margin - m.geoms[g1].gap + m.geoms[g2].margin - m.geoms[g2].gap;
+                    for manifold in pair.solver_manifolds() {
+                        mine += manifold.data.solver_contacts.iter().filter(|c| c.dist < margin).count();
+                    }
+                }
+                states += 1;
+                total += theirs;
+                same += usize::from(mine == theirs);
+            }
+            eprintln!("{name}: rapier's active contact points are MuJoCo's count in {same} of {states} states ({total} contacts)");
+            assert_eq!(same, states, "{name}: {same} of {states}");
+        }
     }
 }

@@ -338,6 +338,8 @@ impl RapierEngine {
         engine.set_coriolis(Coriolis::default());
         engine.set_positions(default_positions(model));
         engine.set_limits(model, Limits::default());
+        engine.set_contacts(model, Contacts::default());
+        engine.set_iterations(default_iterations(model));
         Ok(engine)
     }
 }
