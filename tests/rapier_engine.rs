@@ -40,19 +40,19 @@ const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
     // 8 substeps, trapezoid.
     ("InvertedPendulum-v4", 2.63e-05, 1.77e-03, 3.37e-05, 0.0382),
     // 4 substeps, 4 sweeps, trapezoid (rapier's contacts: 1.2e-4, 2.2e-3, 9.7e-7, 0.068).
-    ("Hopper-v4", 2.18e-06, 8.95e-05, 9.73e-07, 0.00437),
+    ("Hopper-v4", 2.19e-06, 9.06e-05, 9.73e-07, 0.00438),
     // 2 substeps, 10 sweeps, trapezoid (rapier's contacts: 8.2e-4, 1.5e-2, 7.3e-5, 0.062).
-    ("Walker2d-v4", 3.42e-04, 4.56e-03, 7.26e-05, 0.0161),
+    ("Walker2d-v4", 3.33e-04, 4.56e-03, 7.26e-05, 0.0161),
     // 1 substep, 10 sweeps, Euler positions: constraint-free, MuJoCo's Euler to round-off (3.4e-3
     // with rapier's semi-implicit Coriolis); rapier's contacts: 6.4e-3, 4.9e-2, 0.135.
-    ("HalfCheetah-v4", 4.49e-04, 2.41e-02, 2.42e-11, 0.0374),
+    ("HalfCheetah-v4", 4.63e-04, 2.46e-02, 2.42e-11, 0.0377),
     // 4 substeps, trapezoid; fluid forces from MuJoCo's model, held over the timestep.
     ("Swimmer-v4", 1.96e-04, 1.36e-03, 1.89e-04, 0.013),
     // Free roots: rapier's free root at the torso's centre of mass. Ant: 8 substeps, 1 sweep,
     // trapezoid (rapier's contacts: 6.6e-3, 2.7e-2, 2.8e-3, 0.184); Humanoid: 16 substeps, 30
     // sweeps, trapezoid (rapier's contacts: 4.8e-3, 2.4e-2, 4.3e-4, 0.125).
-    ("Ant-v4", 3.99e-03, 1.77e-02, 1.10e-03, 0.109),
-    ("Humanoid-v4", 5.33e-04, 2.33e-03, 4.32e-04, 0.0224),
+    ("Ant-v4", 3.51e-03, 1.64e-02, 6.99e-05, 0.095),
+    ("Humanoid-v4", 5.23e-04, 2.06e-03, 4.32e-04, 0.0217),
 ];
 
 /// Each id within 2x its measured figures (the errors are deterministic; 2x leaves room for a
@@ -94,7 +94,7 @@ fn hopper_meets_the_one_step_targets() {
 /// rapier's contact impulses, on the bodies MuJoCo has them on. Measured 2026-12-24 on the
 /// committed trace (40,320 entries), as (non-zero in both, in MuJoCo's only, in rapier's only,
 /// cosine similarity): rapier's contacts (`"rapier_contacts": "soft"`) 1,980, 60, 1,350, 0.69
-/// (its speculative rows touch down in more lines); MuJoCo's rows 1,889, 151, 625, 0.79.
+/// (its speculative rows touch down in more lines); MuJoCo's rows 1,866, 174, 606, 0.79.
 #[test]
 fn ant_contact_forces_come_from_rapier_contacts() {
     let path = format!("{}/tests/data/Ant-v4.contact_forces.trace.jsonl.gz", env!("CARGO_MANIFEST_DIR"));
@@ -179,8 +179,8 @@ fn substeps_and_positions_are_parameters() {
 }
 
 /// MuJoCo's joint-limit rows (vendor patch 0003, the default) against rapier's soft rows
-/// (`"rapier_limits": "soft"`), everything else the default: Ant-v4's median 2.2e-2 -> 4.0e-3
-/// and p95 3.9e-2 -> 1.8e-2, Walker2d-v4's 1.8e-3 -> 3.4e-4 (measured 2026-12-24).
+/// (`"rapier_limits": "soft"`), everything else the default: Ant-v4's median 2.2e-2 -> 3.5e-3
+/// and p95 3.8e-2 -> 1.6e-2, Walker2d-v4's 1.8e-3 -> 3.3e-4 (measured 2026-12-24).
 #[test]
 fn mujocos_limit_rows_beat_rapiers_soft_rows() {
     for id in ["Ant-v4", "Walker2d-v4"] {
@@ -196,8 +196,8 @@ fn mujocos_limit_rows_beat_rapiers_soft_rows() {
 /// MuJoCo's contact rows (vendor patch 0004, the default) against rapier's contact constraints
 /// (`"rapier_contacts": "soft"`, one sweep per substep as before), everything else the default:
 /// on every robot with contacts the median, p95 and qvel RMS/std all fall (Hopper-v4 1.2e-4 ->
-/// 2.2e-6, Walker2d-v4 8.2e-4 -> 3.4e-4, HalfCheetah-v4 6.4e-3 -> 4.5e-4, Ant-v4 6.6e-3 -> 4.0e-3,
-/// Humanoid-v4 4.8e-3 -> 5.3e-4; measured 2026-12-24).
+/// 2.2e-6, Walker2d-v4 8.2e-4 -> 3.3e-4, HalfCheetah-v4 6.4e-3 -> 4.6e-4, Ant-v4 6.6e-3 -> 3.5e-3,
+/// Humanoid-v4 4.8e-3 -> 5.2e-4; measured 2026-12-24).
 #[test]
 fn mujocos_contact_rows_beat_rapiers_contacts() {
     for id in ["Hopper-v4", "Walker2d-v4", "HalfCheetah-v4", "Ant-v4", "Humanoid-v4"] {

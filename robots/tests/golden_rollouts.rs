@@ -25,7 +25,8 @@
 //! rows and the robots have their own sweeps per substep by default: the upstream cases say
 //! `"rapier_contacts": "soft", "rapier_iterations": 1` and keep their hashes; the defaults' were
 //! generated then, and again when a pair's contact margin became the sum of its geoms' (as
-//! MuJoCo's) and a set state began to build the rapier world again (Hopper, Ant, Humanoid).
+//! MuJoCo's) and a set state began to build the rapier world again (Hopper, Ant, Humanoid), and
+//! when the pyramid took MuJoCo's contact frame along a capsule's axis.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -229,20 +230,20 @@ const GOLDEN: &[(&str, &str, u64)] = &[
         r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xc9d276ab53f5d9a8,
     ),
-    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0x52d33bc36a9329c2),
-    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x89698ffeca14d054),
-    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0xc887f318a400bcec),
-    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0x4ae924df7b31f65c),
+    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0xbb0114bbcdd80db5),
+    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x760684b210f9231f),
+    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0x8df4ff5848c381d8),
+    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0xa5db389c1bc4acd0),
     ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0xae62c3e58f04c477),
     ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0xc8657616e5d354e0),
     ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0xf258374ed13e1daf),
     ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0xf7f1011029b2f7a1),
-    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x5b5b9cca0b1cc249),
-    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0xc681bd0428a875c7),
-    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x06d608faa0e8e3d5),
-    ("Ant-v5", r#"{"physics": "rapier"}"#, 0x159a4e441694202a),
-    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x4993ace26daf809d),
-    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x6eefecd9f6597621),
+    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0xba2282a76cdbef71),
+    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0x62f78e122f271527),
+    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x6c315c17b22dff53),
+    ("Ant-v5", r#"{"physics": "rapier"}"#, 0x35e549d30edbe5b5),
+    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x109ae8e3aed2f988),
+    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x715dc283651de2ed),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0x128a3954245115e5),
     ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x8697e90bd3cadcb4),
     ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xb7fee81ca586fbde),

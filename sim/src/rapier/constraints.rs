@@ -3,7 +3,9 @@
 
 use super::RapierEngine;
 use crate::model::{Joint, JointKind, Model};
-use rapier3d_f64::prelude::{ContactImpedance, GenericJoint, IntegrationParameters, JointAxesMask, LimitImpedance};
+use rapier3d_f64::prelude::{
+    ContactImpedance, GenericJoint, IntegrationParameters, JointAxesMask, LimitImpedance, Vector,
+};
 
 /// The source of the constraint forces. [`Constraints::Mujoco`] is a measuring instrument, not
 /// a physics: each step the MuJoCo engine's forward pass at the step's start state gives its
@@ -128,6 +130,9 @@ impl RapierEngine {
                         inv_weight: if g.body == 0 { 0.0 } else { model.bodies[g.body].invweight0[0] },
                         impratio: model.opt.impratio,
                         frictionless: g.condim == 1,
+                        // MuJoCo's frame for a capsule on a plane: along the capsule's axis
+                        // (the collider's z, `capsule_z`).
+                        tangent_axis: matches!(g.shape, crate::model::Shape::Capsule { .. }).then_some(Vector::Z),
                     }));
                 }
             }

@@ -61,9 +61,9 @@ mod tests {
     use nalgebra::Vector3;
 
     /// At rest on the floor, the contact forces [`RapierEngine::contact_forces`] reads from rapier's
-    /// impulses carry the robot's weight: on average over 2 s after 3 s of settling (MuJoCo's
-    /// soft contacts, with one sweep per substep, let a body at rest sway from step to step:
-    /// measured mean within 1e-5 of the weight, single steps within 6%).
+    /// impulses carry the robot's weight: on average over 2 s after 3 s of settling, and step by
+    /// step (measured within 1e-6 both; with the pyramid in rapier's fixed basis instead of
+    /// MuJoCo's frame along the legs' capsules, Ant swayed from step to step by 6%).
     #[test]
     fn contact_forces_carry_the_weight_at_rest() {
         let m = robot("ant");
@@ -93,7 +93,7 @@ mod tests {
         let (fz, fxy) = (mean.z, mean.x.hypot(mean.y));
         eprintln!("mean fz {fz:.4} (weight {weight:.4}), fxy {fxy:.2e}, worst step {worst:.3}");
         assert!((fz - weight).abs() < 1e-3 * weight && fxy < 1e-2 * weight, "fz {fz} fxy {fxy} weight {weight}");
-        assert!(worst < 0.1 * weight, "a step's fz is {worst} from the weight {weight}");
+        assert!(worst < 1e-3 * weight, "a step's fz is {worst} from the weight {weight}");
     }
 }
 
