@@ -62,7 +62,7 @@ mod tests {
 
     /// At rest on the floor, the contact forces [`RapierEngine::contact_forces`] reads from rapier's
     /// impulses carry the robot's weight: on average over 2 s after 3 s of settling, and step by
-    /// step (measured within 1e-6 both; with the pyramid in rapier's fixed basis instead of
+    /// step (measured: mean 5e-7 and every step within 5.1e-7 of it; with the pyramid in rapier's fixed basis instead of
     /// MuJoCo's frame along the legs' capsules, Ant swayed from step to step by 6%).
     #[test]
     fn contact_forces_carry_the_weight_at_rest() {
@@ -91,7 +91,7 @@ mod tests {
             assert!(der.cfrc_ext[1].iter().all(|&x| x == 0.0), "{:?}", der.cfrc_ext[1]);
         }
         let (fz, fxy) = (mean.z, mean.x.hypot(mean.y));
-        eprintln!("mean fz {fz:.4} (weight {weight:.4}), fxy {fxy:.2e}, worst step {worst:.3}");
+        eprintln!("mean fz {fz:.6} (weight {weight:.6}), fxy {fxy:.2e}, worst step {worst:.2e}");
         assert!((fz - weight).abs() < 1e-3 * weight && fxy < 1e-2 * weight, "fz {fz} fxy {fxy} weight {weight}");
         assert!(worst < 1e-3 * weight, "a step's fz is {worst} from the weight {weight}");
     }
