@@ -62,8 +62,9 @@ mod tests {
 
     /// At rest on the floor, the contact forces [`RapierEngine::contact_forces`] reads from rapier's
     /// impulses carry the robot's weight: on average over 2 s after 3 s of settling, and step by
-    /// step (measured: mean 5e-7 and every step within 5.1e-7 of it; with the pyramid in rapier's fixed basis instead of
-    /// MuJoCo's frame along the legs' capsules, Ant swayed from step to step by 6%).
+    /// step (measured: within 1e-6 of it, every step within 5.1e-7 of the mean; with the pyramid
+    /// in rapier's fixed basis instead of MuJoCo's frame along the legs' capsules, Ant swayed
+    /// from step to step by 6%).
     #[test]
     fn contact_forces_carry_the_weight_at_rest() {
         let m = robot("ant");
