@@ -78,7 +78,7 @@ impl MujocoEnv {
             self.rng = ChaCha8Rng::seed_from_u64(s);
         }
         self.elapsed = 0;
-        self.engine.reset(&self.model);
+        // The engine forgets its earlier steps in the set_state every reset ends with.
         // mj_resetData zeroes ctrl (Humanoid's observation shows qfrc_actuator of the reset state).
         self.data.ctrl.iter_mut().for_each(|c| *c = 0.0);
     }

@@ -21,28 +21,7 @@ pub enum Physics {
     Rapier,
 }
 
-impl Physics {
-    /// The names the keyword parameter takes.
-    pub const NAMES: [&'static str; 2] = ["mujoco", "rapier"];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Physics::Mujoco => "mujoco",
-            Physics::Rapier => "rapier",
-        }
-    }
-}
-
-impl std::str::FromStr for Physics {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "mujoco" => Ok(Physics::Mujoco),
-            "rapier" => Ok(Physics::Rapier),
-            _ => Err(format!("unknown physics '{s}' (expected one of {})", Physics::NAMES.join(", "))),
-        }
-    }
-}
+named_choices!(Physics, "physics", { Mujoco => "mujoco", Rapier => "rapier" });
 
 /// The engine a simulation is built with: which physics, and rapier's substeps per timestep
 /// (`None`: the measured default for the model's integrator, [`default_substeps`]), its
@@ -94,11 +73,15 @@ impl Engine {
     }
 
     /// Set the state and everything derived from it (MuJoCo's `set_state` + `mj_forward`). A
-    /// rapier world is built again first: a state set by hand is a jump, across which rapier's
-    /// broad phase and contact manifolds would carry the last state's pairs and points (the
+    /// rapier world is built again first, as the engine was (contact manifolds and their
+    /// warm-start impulses, broad-phase pairs, islands, solver caches all new): a state set by
+    /// hand is a jump, across which rapier would carry the last state's pairs and points (the
     /// replay of HalfCheetah's and Walker2d's traces met MuJoCo's contact count in a quarter
     /// fewer of the states; see `contact_points_are_mujocos_after_a_set_state`), and the next
-    /// step from a state must not depend on the states before it.
+    /// step from a state, a reset's included, must not depend on the states before it (an
+    /// episode from a seed is the same whatever episodes came before it). Built, not copied from
+    /// a kept one: a second world per env would double the engine's memory. The MuJoCo engine
+    /// keeps nothing between steps.
     pub fn set_state(&mut self, m: &Model, d: &mut Data, qpos: &[f64], qvel: &[f64]) -> Result<(), SimError> {
         crate::mujoco::set_state(m, d, qpos, qvel)?;
         if let Engine::Rapier { world, options } = self {
@@ -106,18 +89,6 @@ impl Engine {
             world.set_state(m, qpos, qvel);
         }
         Ok(())
-    }
-
-    /// Forget what the engine keeps from earlier steps, as MuJoCo's `mj_resetData` does before a
-    /// reset sets the state: a rapier world is built again as the engine was (contact manifolds
-    /// and their warm-start impulses, islands, solver caches all new), so an episode from a seed
-    /// is the same whatever episodes came before it. Built, not copied from a kept one: a second
-    /// world per env would double the engine's memory. The MuJoCo engine keeps nothing between
-    /// steps.
-    pub fn reset(&mut self, m: &Model) {
-        if let Engine::Rapier { world, options } = self {
-            **world = rapier_world(m, options).expect("a rapier world built once builds again");
-        }
     }
 
     /// MuJoCo's `cfrc_ext` of the last step, with the subtree centres it is taken about (what

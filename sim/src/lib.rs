@@ -16,6 +16,35 @@
 //! the state ([`data`]), forward kinematics ([`kinematics`]) and the derived quantities the
 //! tasks read ([`derived`]).
 
+/// The names of an enum of choices a keyword parameter takes (`Physics`, the rapier engine's
+/// settings): `NAMES` in order, `name()`, and `FromStr`, whose error names the value, says what
+/// it was to choose (`$what`) and lists the names.
+macro_rules! named_choices {
+    ($ty:ident, $what:literal, { $($variant:ident => $name:literal),+ $(,)? }) => {
+        impl $ty {
+            /// The names the keyword parameter takes.
+            pub const NAMES: [&'static str; [$($name),+].len()] = [$($name),+];
+
+            /// This choice's name.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $($ty::$variant => $name,)+
+                }
+            }
+        }
+
+        impl std::str::FromStr for $ty {
+            type Err = String;
+            fn from_str(s: &str) -> Result<Self, String> {
+                match s {
+                    $($name => Ok($ty::$variant),)+
+                    _ => Err(format!(concat!("unknown ", $what, " '{}' (expected one of {})"), s, $ty::NAMES.join(", "))),
+                }
+            }
+        }
+    };
+}
+
 pub mod compile;
 pub mod data;
 pub mod derived;

@@ -23,21 +23,7 @@ pub enum Constraints {
     Mujoco,
 }
 
-impl Constraints {
-    /// The names the keyword parameter takes.
-    pub const NAMES: [&'static str; 2] = ["rapier", "mujoco"];
-}
-
-impl std::str::FromStr for Constraints {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "rapier" => Ok(Constraints::Rapier),
-            "mujoco" => Ok(Constraints::Mujoco),
-            _ => Err(format!("unknown constraint source '{s}' (expected one of {})", Constraints::NAMES.join(", "))),
-        }
-    }
-}
+named_choices!(Constraints, "constraint source", { Rapier => "rapier", Mujoco => "mujoco" });
 
 /// How rapier's joint-limit rows are made: rapier's soft rows (a spring-damper mapped from
 /// solref/solimp, [`super::softness`]) or MuJoCo's (vendor patch 0003,
@@ -53,21 +39,7 @@ pub enum Limits {
     Mujoco,
 }
 
-impl Limits {
-    /// The names the keyword parameter takes.
-    pub const NAMES: [&'static str; 2] = ["soft", "mujoco"];
-}
-
-impl std::str::FromStr for Limits {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "soft" => Ok(Limits::Soft),
-            "mujoco" => Ok(Limits::Mujoco),
-            _ => Err(format!("unknown joint-limit rows '{s}' (expected one of {})", Limits::NAMES.join(", "))),
-        }
-    }
-}
+named_choices!(Limits, "joint-limit rows", { Soft => "soft", Mujoco => "mujoco" });
 
 /// How rapier's contact rows are made: rapier's (speculative rows, a spring-damper softness
 /// mapped from solref/solimp, a circular friction cap) or MuJoCo's (vendor patch 0004,
@@ -84,21 +56,7 @@ pub enum Contacts {
     Mujoco,
 }
 
-impl Contacts {
-    /// The names the keyword parameter takes.
-    pub const NAMES: [&'static str; 2] = ["soft", "mujoco"];
-}
-
-impl std::str::FromStr for Contacts {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "soft" => Ok(Contacts::Soft),
-            "mujoco" => Ok(Contacts::Mujoco),
-            _ => Err(format!("unknown contact rows '{s}' (expected one of {})", Contacts::NAMES.join(", "))),
-        }
-    }
-}
+named_choices!(Contacts, "contact rows", { Soft => "soft", Mujoco => "mujoco" });
 
 impl RapierEngine {
     /// Make the contact rows as `contacts` says (every collider). MuJoCo's rows take each geom's
@@ -178,7 +136,7 @@ impl RapierEngine {
 
 #[cfg(test)]
 mod tests {
-    use super::super::testing::{engine, max_difference, robot};
+    use super::super::testing::{engine, max_difference, mujoco_step, robot, step_error};
     use super::{Constraints, Limits};
 
     /// With the MuJoCo engine's constraint forces, HalfCheetah (MuJoCo's Euler, which holds
@@ -193,10 +151,7 @@ mod tests {
         qpos[1] -= 0.15;
         let qvel: Vec<f64> = (0..m.nv).map(|k| 0.3 * (1.7 * k as f64).cos()).collect();
         let ctrl: Vec<f64> = (0..m.nu()).map(|k| 0.8 * (2.3 * k as f64).sin()).collect();
-        let mut d = crate::Data::new(&m);
-        crate::mujoco::set_state(&m, &mut d, &qpos, &qvel).expect("state");
-        d.ctrl.copy_from_slice(&ctrl);
-        crate::mujoco::step(&m, &mut d);
+        let d = mujoco_step(&m, &qpos, &qvel, &ctrl);
         let pushed = d.qfrc_constraint.iter().map(|f| f.abs()).fold(0.0, f64::max);
         assert!(pushed > 1.0, "the floor pushes: {:?}", d.qfrc_constraint);
         let error = |constraints: Constraints| -> (f64, f64) {
@@ -250,23 +205,14 @@ mod tests {
                 *u = a.gear.signum();
             }
         }
-        let mut d = crate::Data::new(&m);
-        crate::mujoco::set_state(&m, &mut d, &qpos, &qvel).expect("state");
-        d.ctrl.copy_from_slice(&ctrl);
-        crate::mujoco::step(&m, &mut d);
+        let d = mujoco_step(&m, &qpos, &qvel, &ctrl);
         assert_eq!(d.efc.n, 1, "one limit row, no contact");
         let force = d.qfrc_constraint.iter().map(|f| f.abs()).fold(0.0, f64::max);
         assert!(force > 1.0, "the limit pushes: {:?}", d.qfrc_constraint);
         let error = |limits: Limits| -> (f64, f64) {
             let mut r = super::super::RapierEngine::new(&m, 1).expect("rapier engine");
             r.set_limits(&m, limits);
-            r.set_state(&m, &qpos, &qvel);
-            r.step(&m, &ctrl);
-            let (mut q, mut v) = (qpos.clone(), qvel.clone());
-            r.state(&m, &mut q, &mut v);
-            let dq = max_difference(&q, &d.qpos);
-            let dv = max_difference(&v, &d.qvel);
-            (dq, dv)
+            step_error(&mut r, &m, (&qpos, &qvel), &ctrl, &d)
         };
         let (dq, dv) = error(Limits::Mujoco);
         eprintln!("one limit row, MuJoCo's (force {force:.1}): qpos {dq:.2e}, qvel {dv:.2e} from the MuJoCo engine");
@@ -281,7 +227,7 @@ mod tests {
 
 #[cfg(test)]
 mod contact_tests {
-    use super::super::testing::{max_difference, robot};
+    use super::super::testing::{mujoco_step, robot, step_error};
     use super::{Contacts, Limits};
 
     /// With MuJoCo's contact rows (vendor patch 0004), one rapier substep of HalfCheetah with
@@ -298,10 +244,7 @@ mod contact_tests {
         qpos[1] -= 0.15;
         let qvel: Vec<f64> = (0..m.nv).map(|k| 0.3 * (1.7 * k as f64).cos()).collect();
         let ctrl: Vec<f64> = (0..m.nu()).map(|k| 0.8 * (2.3 * k as f64).sin()).collect();
-        let mut d = crate::Data::new(&m);
-        crate::mujoco::set_state(&m, &mut d, &qpos, &qvel).expect("state");
-        d.ctrl.copy_from_slice(&ctrl);
-        crate::mujoco::step(&m, &mut d);
+        let d = mujoco_step(&m, &qpos, &qvel, &ctrl);
         let contacts = d.contacts.len();
         let limits = (0..d.efc.n).filter(|&i| d.efc.kind[i] == crate::data::RowKind::Limit).count();
         let pushed = d.qfrc_constraint.iter().map(|f| f.abs()).fold(0.0, f64::max);
@@ -312,19 +255,16 @@ mod contact_tests {
             r.set_limits(&m, Limits::Mujoco);
             r.set_contacts(&m, contacts);
             r.set_iterations(iterations);
-            r.set_state(&m, &qpos, &qvel);
-            r.step(&m, &ctrl);
-            let (mut q, mut v) = (qpos.clone(), qvel.clone());
-            r.state(&m, &mut q, &mut v);
-            (max_difference(&q, &d.qpos), max_difference(&v, &d.qvel))
+            step_error(&mut r, &m, (&qpos, &qvel), &ctrl, &d)
         };
+        let mut converged = (f64::INFINITY, f64::INFINITY);
         for it in [1, 10, 100, 1000] {
-            let (dq, dv) = error(Contacts::Mujoco, it);
-            eprintln!("MuJoCo's rows, {it} sweeps: qpos {dq:.2e}, qvel {dv:.2e}");
+            converged = error(Contacts::Mujoco, it);
+            eprintln!("MuJoCo's rows, {it} sweeps: qpos {:.2e}, qvel {:.2e}", converged.0, converged.1);
         }
         let (dq, dv) = error(Contacts::Soft, 1000);
         eprintln!("rapier's rows: qpos {dq:.2e}, qvel {dv:.2e}");
-        let (dq, dv) = error(Contacts::Mujoco, 1000);
+        let (dq, dv) = converged;
         assert!(dq < 1e-10 && dv < 1e-8, "qpos {dq:e}, qvel {dv:e} from the MuJoCo engine");
     }
 }

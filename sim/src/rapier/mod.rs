@@ -79,21 +79,7 @@ pub enum Coriolis {
     Implicit,
 }
 
-impl Coriolis {
-    /// The names the keyword parameter takes.
-    pub const NAMES: [&'static str; 2] = ["explicit", "implicit"];
-}
-
-impl std::str::FromStr for Coriolis {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "implicit" => Ok(Coriolis::Implicit),
-            "explicit" => Ok(Coriolis::Explicit),
-            _ => Err(format!("unknown Coriolis integration '{s}' (expected one of {})", Coriolis::NAMES.join(", "))),
-        }
-    }
-}
+named_choices!(Coriolis, "Coriolis integration", { Explicit => "explicit", Implicit => "implicit" });
 
 /// How each substep moves the generalized coordinates: with the substep's end velocities
 /// (rapier's own, semi-implicit Euler, which is MuJoCo's Euler step) or with the mean of its
@@ -108,21 +94,7 @@ pub enum Positions {
     Trapezoid,
 }
 
-impl Positions {
-    /// The names the keyword parameter takes.
-    pub const NAMES: [&'static str; 2] = ["euler", "trapezoid"];
-}
-
-impl std::str::FromStr for Positions {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "euler" => Ok(Positions::Euler),
-            "trapezoid" => Ok(Positions::Trapezoid),
-            _ => Err(format!("unknown position integration '{s}' (expected one of {})", Positions::NAMES.join(", "))),
-        }
-    }
-}
+named_choices!(Positions, "position integration", { Euler => "euler", Trapezoid => "trapezoid" });
 
 /// The position integration that goes with [`default_substeps`]: the model's own (its
 /// sidecar's `[rapier]` table), else rapier's, which is MuJoCo's Euler step.
@@ -380,5 +352,31 @@ pub(crate) mod testing {
     /// The largest |a - b| over two equally long vectors.
     pub(crate) fn max_difference(a: &[f64], b: &[f64]) -> f64 {
         a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+    }
+
+    /// The MuJoCo engine's timestep of `m` from (qpos, qvel) with `ctrl`: the reference the
+    /// rapier engine's one-step tests compare against.
+    pub(crate) fn mujoco_step(m: &Model, qpos: &[f64], qvel: &[f64], ctrl: &[f64]) -> crate::Data {
+        let mut d = crate::Data::new(m);
+        crate::mujoco::set_state(m, &mut d, qpos, qvel).expect("state");
+        d.ctrl.copy_from_slice(ctrl);
+        crate::mujoco::step(m, &mut d);
+        d
+    }
+
+    /// How far one timestep of `r` from (qpos, qvel) with `ctrl` ends from `d`'s state: the
+    /// largest qpos and the largest qvel difference.
+    pub(crate) fn step_error(
+        r: &mut RapierEngine,
+        m: &Model,
+        (qpos, qvel): (&[f64], &[f64]),
+        ctrl: &[f64],
+        d: &crate::Data,
+    ) -> (f64, f64) {
+        r.set_state(m, qpos, qvel);
+        r.step(m, ctrl);
+        let (mut q, mut v) = (qpos.to_vec(), qvel.to_vec());
+        r.state(m, &mut q, &mut v);
+        (max_difference(&q, &d.qpos), max_difference(&v, &d.qvel))
     }
 }

@@ -92,7 +92,7 @@ impl RapierEngine {
 
 #[cfg(test)]
 mod tests {
-    use super::super::testing::{airborne_state, engine, max_difference, robot};
+    use super::super::testing::{airborne_state, engine, mujoco_step, robot, step_error};
     use super::RapierEngine;
     use crate::derived::Derived;
     use nalgebra::Vector3;
@@ -151,21 +151,12 @@ mod tests {
         }
         let qvel: Vec<f64> = (0..m.nv).map(|k| 2.0 * (1.3 * k as f64 + 0.4).cos()).collect();
         let ctrl: Vec<f64> = (0..m.nu()).map(|k| 0.9 * (2.1 * k as f64).sin()).collect();
-        let mut d = crate::Data::new(&m);
-        crate::mujoco::set_state(&m, &mut d, &qpos, &qvel).expect("state");
-        d.ctrl.copy_from_slice(&ctrl);
-        crate::mujoco::step(&m, &mut d);
+        let d = mujoco_step(&m, &qpos, &qvel, &ctrl);
         assert_eq!(d.efc.n, 0, "no constraint row in the air");
         let error = |coriolis| {
             let mut r = RapierEngine::new(&m, 1).expect("rapier engine");
             r.set_coriolis(coriolis);
-            r.set_state(&m, &qpos, &qvel);
-            r.step(&m, &ctrl);
-            let (mut q, mut v) = (qpos.clone(), qvel.clone());
-            r.state(&m, &mut q, &mut v);
-            let dq = max_difference(&q, &d.qpos);
-            let dv = max_difference(&v, &d.qvel);
-            (dq, dv)
+            step_error(&mut r, &m, (&qpos, &qvel), &ctrl, &d)
         };
         let (dq, dv) = error(Coriolis::Explicit);
         eprintln!("explicit: qpos {dq:.2e}, qvel {dv:.2e} from the MuJoCo engine");
@@ -206,7 +197,7 @@ mod tests {
 
 #[cfg(test)]
 mod free_flight_tests {
-    use super::super::testing::{airborne_state, max_difference, robot};
+    use super::super::testing::{airborne_state, mujoco_step, robot, step_error};
     use super::super::Positions;
     use super::RapierEngine;
 
@@ -222,19 +213,11 @@ mod free_flight_tests {
             m.opt.integrator = crate::model::Integrator::Euler;
             let (qpos, qvel) = airborne_state(&m);
             let ctrl: Vec<f64> = (0..m.nu()).map(|k| 0.9 * (2.1 * k as f64).sin()).collect();
-            let mut d = crate::Data::new(&m);
-            crate::mujoco::set_state(&m, &mut d, &qpos, &qvel).expect("state");
-            d.ctrl.copy_from_slice(&ctrl);
-            crate::mujoco::step(&m, &mut d);
+            let d = mujoco_step(&m, &qpos, &qvel, &ctrl);
             assert_eq!(d.efc.n, 0, "{name}: no constraint row in the air");
             let mut r = RapierEngine::new(&m, 1).expect("rapier engine");
             r.set_positions(Positions::Euler);
-            r.set_state(&m, &qpos, &qvel);
-            r.step(&m, &ctrl);
-            let (mut q, mut v) = (qpos.clone(), qvel.clone());
-            r.state(&m, &mut q, &mut v);
-            let dq = max_difference(&q, &d.qpos);
-            let dv = max_difference(&v, &d.qvel);
+            let (dq, dv) = step_error(&mut r, &m, (&qpos, &qvel), &ctrl, &d);
             eprintln!("{name} in the air: qpos {dq:.2e}, qvel {dv:.2e} from the MuJoCo engine's Euler step");
             assert!(dq < qpos_bound && dv < qvel_bound, "{name}: qpos {dq:e}, qvel {dv:e}");
         }
