@@ -123,7 +123,8 @@ fn in_step_observation_blocks_match_after_one_step() {
 }
 
 /// 100x the max relative error of an in-step block over all lines of an id's trace, measured
-/// on the committed traces (mujoco 4.0.1, AMD EPYC 7003 series with AVX2, 2026-12-18).
+/// on the committed traces (mujoco 4.0.1, AMD EPYC 7003 series with AVX2, 2026-12-18; Humanoid's
+/// cvel and cfrc_ext on 2026-12-24, once its PGS was MuJoCo's).
 /// A trace with non-default keyword parameters takes its id's bounds (the largest figure of the
 /// id's traces); 1e-13 stands for an exact 0 (qfrc_actuator is the control times the gear).
 fn in_step_block_bound(name: &str, block: &str) -> f64 {
@@ -132,11 +133,11 @@ fn in_step_block_bound(name: &str, block: &str) -> f64 {
         ("Ant-v4", "cfrc_ext") => 3e-2,
         ("Ant-v5", "cfrc_ext") => 5e-2,
         ("Humanoid-v4", "cinert") => 7e-5,
-        ("Humanoid-v4", "cvel") => 7e-3,
-        ("Humanoid-v4", "cfrc_ext") => 1e-1,
+        ("Humanoid-v4", "cvel") => 9e-4,
+        ("Humanoid-v4", "cfrc_ext") => 8e-2,
         ("Humanoid-v5", "cinert") => 9e-5,
-        ("Humanoid-v5", "cvel") => 3e-3,
-        ("Humanoid-v5", "cfrc_ext") => 2e-1,
+        ("Humanoid-v5", "cvel") => 5e-4,
+        ("Humanoid-v5", "cfrc_ext") => 5e-2,
         ("Humanoid-v4" | "Humanoid-v5", "qfrc_actuator") => 1e-13,
         (other, _) => panic!("no bound for {other}'s {block}: measure it and add it here"),
     }
@@ -228,7 +229,8 @@ fn onestep_replay_meets_the_targets() {
 }
 
 /// The bounds per id: 100 times the figure measured on the committed traces (what
-/// `onestep_replay_meets_the_targets` prints; mujoco 4.0.1, AMD EPYC with AVX2, 2026-12-16), never
+/// `onestep_replay_meets_the_targets` prints; mujoco 4.0.1, AMD EPYC with AVX2, 2026-12-16;
+/// Humanoid's on 2026-12-24, once its PGS was MuJoCo's), never
 /// below 1e-13 (where the measurement is ~1e-16, a few roundings on another CPU stay far inside
 /// it; nothing of a different model does). Rollouts through contacts are chaotic, so their
 /// bounds at 25 and 50 steps are loose where the measurement is.
@@ -240,8 +242,8 @@ fn bounds(name: &str) -> Figures {
         "HalfCheetah-v5" => [1e-13, 6e-13, 2e-11, 6e-13, 7e-12, 7e-10, 2e-11, 2e-11, 4e-10, 1e-6],
         "Hopper-v4" => [1e-13, 1e-13, 2e-6, 1e-13, 5e-6, 3e-4, 9e-6, 4e-5, 8e-5, 2e-4],
         "Hopper-v5" => [1e-13, 1e-13, 1e-6, 1e-13, 3e-6, 3e-4, 7e-6, 3e-5, 8e-5, 2e-4],
-        "Humanoid-v4" => [3e-7, 5e-6, 9e-6, 1e-7, 6e-5, 1e-1, 7e-4, 5e-6, 3e-5, 2e-2],
-        "Humanoid-v5" => [2e-7, 5e-6, 7e-5, 6e-8, 6e-5, 2e-1, 3e-3, 3e-7, 3e-5, 3e-4],
+        "Humanoid-v4" => [2e-8, 2e-6, 6e-6, 1e-7, 2e-5, 8e-2, 7e-4, 9e-8, 8e-6, 7e-5],
+        "Humanoid-v5" => [2e-8, 2e-6, 5e-6, 7e-8, 8e-6, 5e-2, 2e-3, 7e-7, 2e-5, 2e-5],
         "InvertedPendulum-v4" => [1e-13, 1e-13, 1e-13, 1e-13, 1e-13, 4e-13, 1e-13, 1e-13, 1e-13, 2e-13],
         "InvertedPendulum-v5" => [1e-13, 1e-13, 9e-7, 1e-13, 7e-7, 5e-5, 1e-13, 1e-13, 3e-13, 9e-7],
         "Swimmer-v4" => [1e-13, 1e-13, 1e-13, 1e-13, 1e-13, 7e-13, 3e-13, 1e-13, 2e-13, 6e-13],
@@ -256,4 +258,56 @@ fn bounds(name: &str) -> Figures {
         },
     };
     Figures { median, p95, max, free_max, qvel_rms, obs_rel, reward, rollout: [r10, r25, r50] }
+}
+
+/// The lines of a mujoco-solver/1 file (tools/gen_solver_cases.py): its header, then its cases.
+fn solver_cases(name: &str) -> (serde_json::Value, Vec<serde_json::Value>) {
+    use std::io::Read;
+    let mut text = String::new();
+    flate2::read::GzDecoder::new(std::fs::File::open(common::data(name)).unwrap()).read_to_string(&mut text).unwrap();
+    let mut lines = text.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap());
+    let header = lines.next().unwrap();
+    assert_eq!(header["format"], "mujoco-solver/1", "{name}");
+    (header, lines.collect())
+}
+
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+}
+
+/// Humanoid's solver is PGS, which stops short of the minimiser where its warm start, its sweep
+/// order, its momentum and its stopping rule put it. From MuJoCo's own state, control and
+/// qacc_warmstart, our forward pass gives MuJoCo's constraint rows in MuJoCo's order and its
+/// forces: within 1e-9 of the largest force on at least 95% of the cases (what is left is a
+/// discrete decision, a row's update undone or a sweep more, taken the other way on inputs that
+/// differ by roundings), within 1e-2 on all, and the acceleration alike.
+#[test]
+fn pgs_forces_are_mujocos_from_mujocos_warm_start() {
+    for name in ["Humanoid-v4.solver.jsonl.gz", "Humanoid-v5.solver.jsonl.gz"] {
+        let (header, cases) = solver_cases(name);
+        let env = robots::make(header["env"].as_str().unwrap(), &serde_json::Map::new()).unwrap();
+        let m = env.model();
+        assert_eq!(m.opt.solver, sim::model::Solver::Pgs, "{name}");
+        let (mut close, mut worst) = (0, 0.0f64);
+        for (k, c) in cases.iter().enumerate() {
+            let mut d = sim::Data::new(m);
+            d.qacc_warmstart.copy_from_slice(&floats(&c["qacc_warmstart"]));
+            d.ctrl.copy_from_slice(&floats(&c["ctrl"]));
+            sim::mujoco::set_state(m, &mut d, &floats(&c["qpos"]), &floats(&c["qvel"])).unwrap();
+            let kinds: Vec<bool> = c["efc_type"].as_array().unwrap().iter().map(|t| t.as_i64().unwrap() >= 5).collect();
+            let ours: Vec<bool> = d.efc.kind[..d.efc.n].iter().map(|k| *k == sim::data::RowKind::Contact).collect();
+            assert_eq!(ours, kinds, "{name} case {k}: rows (contact or limit) in MuJoCo's order");
+            let (want, qacc) = (floats(&c["efc_force"]), floats(&c["qacc"]));
+            let scale = 1.0 + want.iter().fold(0.0f64, |a, f| a.max(f.abs()));
+            let qscale = 1.0 + qacc.iter().fold(0.0f64, |a, f| a.max(f.abs()));
+            let e = (max_abs_diff(&d.efc.force[..d.efc.n], &want) / scale).max(max_abs_diff(&d.qacc, &qacc) / qscale);
+            worst = worst.max(e);
+            if e <= 1e-9 {
+                close += 1;
+            }
+        }
+        eprintln!("{name}: {close} of {} cases within 1e-9, worst {worst:.2e}", cases.len());
+        assert!(close * 100 >= cases.len() * 95, "{name}: only {close} of {} cases within 1e-9", cases.len());
+        assert!(worst <= 1e-2, "{name}: worst case {worst:.3e}");
+    }
 }

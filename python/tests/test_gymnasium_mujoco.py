@@ -290,13 +290,13 @@ def test_time_limit():
         assert gym.spec(f"locomotion/{env_id}").max_episode_steps == 1000
 
 
-# Tolerances per id, (state, observation and reward): issue 47 asks 1e-9. Humanoid-v4 misses
-# it: over these five steps from perturbed standing states (feet in contact), qpos and qvel
-# differ by up to 2.9e-7, the observation by up to 2.3e-5 (cfrc_ext, forces of ~1e3) and the
-# reward by 6e-7 (mujoco 4.0.1, 2026-12-23). Likely the contact solver stopping at its
-# tolerance from another start (MuJoCo warm-starts from the last step's qacc, our engine does
-# not); checked at the looser bounds until that is settled.
-ATOL = {"Hopper-v4": (1e-9, 1e-9), "HalfCheetah-v5": (1e-9, 1e-9), "Ant-v4": (1e-9, 1e-9), "Humanoid-v4": (1e-6, 1e-4)}
+# Tolerances per id, (state, observation and reward): issue 47 asks 1e-9. Humanoid-v4 (PGS,
+# warm-started from the last step, as MuJoCo's) meets it in state but for roundings (qpos and qvel
+# within 2e-9 over these steps, mujoco 4.0.1, 2026-12-24); its observation and reward read the
+# last Runge-Kutta stage's poses and forces (cvel, cfrc_ext of ~1e3, the mass centre's velocity),
+# where our free joint's stage quaternion differs from MuJoCo 4.0.1's by ~1e-9 (unexplained: the
+# stage formula reproduces its final state to 1e-11, not its stage): up to 5e-7 and 1.4e-6.
+ATOL = {"Hopper-v4": (1e-9, 1e-9), "HalfCheetah-v5": (1e-9, 1e-9), "Ant-v4": (1e-9, 1e-9), "Humanoid-v4": (1e-8, 1e-5)}
 
 
 @pytest.mark.parametrize("env_id", list(ATOL))

@@ -151,6 +151,10 @@ pub struct EpisodeState {
     /// read them as the "before" position of the next step).
     pub xpos: Vec<f64>,
     pub xipos: Vec<f64>,
+    /// The solver's warm start (MuJoCo's qacc_warmstart; PGS models' next step depends on it).
+    /// Absent in checkpoints written before it was kept: zeros, as after a reset.
+    #[serde(default)]
+    pub qacc_warmstart: Vec<f64>,
 }
 
 /// A ChaCha8 generator's position: seed, stream and word position (a decimal string: it is a

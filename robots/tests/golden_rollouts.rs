@@ -26,7 +26,10 @@
 //! `"rapier_contacts": "soft", "rapier_iterations": 1` and keep their hashes; the defaults' were
 //! generated then, and again when a pair's contact margin became the sum of its geoms' (as
 //! MuJoCo's) and a set state began to build the rapier world again (Hopper, Ant, Humanoid), and
-//! when the pyramid took MuJoCo's contact frame along a capsule's axis.
+//! when the pyramid took MuJoCo's contact frame along a capsule's axis. On the MuJoCo engine,
+//! Humanoid's cases were regenerated when its solver became MuJoCo's PGS, warm-started (before:
+//! the exact minimiser), and those of Humanoid and Hopper with long contact episodes when the
+//! contacts took MuJoCo's order (body pairs by id): the exact solve's sums round differently.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -158,8 +161,8 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("HalfCheetah-v5", r#"{}"#, 0x9062cd5c9ca9dd07),
     ("Ant-v4", r#"{}"#, 0x0eafa819e5ee07f1),
     ("Ant-v5", r#"{}"#, 0x0ebd46bd8b83f789),
-    ("Humanoid-v4", r#"{}"#, 0xcf5fcca1df32b4dc),
-    ("Humanoid-v5", r#"{}"#, 0x8324a869392bb776),
+    ("Humanoid-v4", r#"{}"#, 0xe2657eeb208802f9),
+    ("Humanoid-v5", r#"{}"#, 0x75782782eabcd4f6),
     (
         "Hopper-v4",
         r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
@@ -245,12 +248,12 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x109ae8e3aed2f988),
     ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x715dc283651de2ed),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0x128a3954245115e5),
-    ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x8697e90bd3cadcb4),
-    ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xb7fee81ca586fbde),
+    ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x8213a89be29a9657),
+    ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xd35e3554e489e6fa),
     (
         "Hopper-v5",
         r#"{"exclude_current_positions_from_observation": false, "terminate_when_unhealthy": false}"#,
-        0x1a150891f6fe597c,
+        0x76129c8235ec172a,
     ),
     ("Walker2d-v5", r#"{"xml_file": "walker2d.xml", "frame_skip": 3}"#, 0xff6047f6851996bb),
     ("Swimmer-v5", r#"{"exclude_current_positions_from_observation": false}"#, 0x3c4581d6a7e0134b),
@@ -260,7 +263,7 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     (
         "Humanoid-v5",
         r#"{"include_cinert_in_observation": false, "include_cvel_in_observation": false}"#,
-        0xe201f53992edfd6d,
+        0xf55fa39496c45ed3,
     ),
 ];
 

@@ -76,3 +76,37 @@ fn a_huge_reset_noise_scale_is_refused_and_the_largest_taken_steps() {
         }
     }
 }
+
+/// A restored episode state goes on as the episode would have, bit for bit, on every id of the
+/// MuJoCo engine: the state carries the solver's warm start (Humanoid's PGS starts from the last
+/// step's acceleration, as MuJoCo's does), so a run resumed from a checkpoint steps as the
+/// uninterrupted one, whatever the env it is restored into did before.
+#[test]
+fn a_restored_episode_goes_on_as_the_episode_would_have() {
+    let steps = |env: &mut dyn robots::Env, n: usize, seed: u64| -> Vec<u64> {
+        let space = env.action_space();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut out = Vec::new();
+        for _ in 0..n {
+            let a: Vec<f64> = space.low.iter().zip(&space.high).map(|(l, h)| rng.random_range(*l..*h)).collect();
+            let s = env.step(&a).unwrap();
+            out.extend(s.obs.iter().map(|x| x.to_bits()));
+            out.push(s.reward.to_bits());
+        }
+        out
+    };
+    for id in robots::ENV_IDS {
+        let kwargs = serde_json::Map::new();
+        let mut env = robots::make(id, &kwargs).unwrap();
+        env.reset(Some(3));
+        steps(env.as_mut(), 15, 1);
+        let saved = env.episode_state();
+        let json = serde_json::to_string(&saved).unwrap();
+        let on = steps(env.as_mut(), 10, 2);
+        let mut other = robots::make(id, &kwargs).unwrap();
+        other.reset(Some(9));
+        steps(other.as_mut(), 7, 4);
+        other.restore_episode_state(&serde_json::from_str(&json).unwrap()).unwrap();
+        assert_eq!(steps(other.as_mut(), 10, 2), on, "{id}: the restored episode went another way");
+    }
+}

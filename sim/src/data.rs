@@ -56,6 +56,9 @@ pub struct Data {
     pub ctrl: Vec<f64>,
     pub qacc: Vec<f64>,
     pub qacc_smooth: Vec<f64>,
+    /// The last step's acceleration, where MuJoCo's solver starts the next (mjData's
+    /// qacc_warmstart): kept by a set_state, as MuJoCo keeps it, zeroed by a reset.
+    pub qacc_warmstart: Vec<f64>,
     pub qfrc_applied: Vec<f64>,
     pub qfrc_actuator: Vec<f64>,
     pub qfrc_passive: Vec<f64>,
@@ -101,6 +104,12 @@ pub(crate) struct Scratch {
     pub w: Vec<f64>,
     pub amat: Vec<f64>,
     pub gmat: Vec<f64>,
+    /// PGS: the dual's matrix J M^-1 J' + R, its inverse diagonal, and the forces of the sweep
+    /// before and of the extrapolated point (momentum).
+    pub ar: Vec<f64>,
+    pub arinv: Vec<f64>,
+    pub force_prev: Vec<f64>,
+    pub force_momentum: Vec<f64>,
     pub tvec: Vec<f64>,
     pub active: Vec<usize>,
     pub q0: Vec<f64>,
@@ -126,6 +135,7 @@ impl Data {
             ctrl: z(m.nu()),
             qacc: z(nv),
             qacc_smooth: z(nv),
+            qacc_warmstart: z(nv),
             qfrc_applied: z(nv),
             qfrc_actuator: z(nv),
             qfrc_passive: z(nv),

@@ -21,10 +21,9 @@ pub enum Integrator {
     Rk4,
 }
 
-/// The constraint solver MuJoCo's model names. Ours solves the same convex problem to
-/// convergence whichever it is (`constraint.rs`); the choice is kept because MuJoCo's solvers stop
-/// at different points (PGS after its iterations, Newton at its tolerance), which is where the
-/// remaining differences from MuJoCo come from, and `rl describe` reports it.
+/// The constraint solver MuJoCo's model names. Newton and CG converge to the minimiser of the
+/// convex problem, which `solver.rs` finds exactly; PGS stops short of it where its warm start and
+/// sweeps put it, so `pgs.rs` takes MuJoCo's path (Humanoid's file asks for PGS).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Solver {
     Newton,
@@ -220,6 +219,9 @@ pub struct Model {
     pub dof_armature: Vec<f64>,
     pub dof_damping: Vec<f64>,
     pub dof_invweight0: Vec<f64>,
+    /// The mean of M's diagonal at qpos0 (MuJoCo's stat.meaninertia): PGS scales its stopping
+    /// test by it.
+    pub mean_inertia: f64,
     /// MuJoCo's `qpos0`.
     pub qpos0: Vec<f64>,
 }

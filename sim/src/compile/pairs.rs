@@ -56,6 +56,17 @@ pub(crate) fn candidate_pairs(m: &Model) -> Vec<GeomPair> {
             pairs.push(mix(m, g1, g2));
         }
     }
+    // MuJoCo's contact order (mj_collision): body pairs by signature (lower body id first), then
+    // within a body pair the lower body's geoms by id, each against the other's by id. The
+    // order reaches PGS, whose sweep order is a fixed permutation of the rows (Humanoid's).
+    let key = |p: &GeomPair| {
+        let (mut a, mut b) = (p.g1, p.g2);
+        if m.geoms[a].body > m.geoms[b].body {
+            std::mem::swap(&mut a, &mut b);
+        }
+        (m.geoms[a].body, m.geoms[b].body, a, b)
+    };
+    pairs.sort_by_key(key);
     pairs
 }
 

@@ -1,9 +1,10 @@
 //! One forward pass (MuJoCo's mj_forward): kinematics, smooth dynamics, collision, constraint
 //! rows and the constrained acceleration.
 
-use super::{collision, constraint, dynamics, fluid, solver};
+use super::{collision, constraint, dynamics, fluid, pgs, solver};
 use crate::data::Data;
-use crate::{kinematics, model::Model};
+use crate::kinematics;
+use crate::model::{Model, Solver};
 
 /// Everything derived from (qpos, qvel, ctrl): poses, M, forces, contacts, qacc.
 pub fn forward(m: &Model, d: &mut Data) {
@@ -29,10 +30,15 @@ pub fn forward(m: &Model, d: &mut Data) {
     }
     collision::detect(m, d);
     constraint::make_rows(m, d);
-    solver::solve(m, d);
+    if m.opt.solver == Solver::Pgs && d.efc.n > 0 {
+        pgs::solve(m, d);
+    } else {
+        solver::solve(m, d);
+    }
 }
 
-/// Set the physical state (MuJoCo's `set_state` followed by `mj_forward`).
+/// Set the physical state (MuJoCo's `set_state` followed by `mj_forward`). The warm start stays,
+/// as in MuJoCo (Gymnasium's set_state keeps the last step's qacc_warmstart).
 pub fn set_state(m: &Model, d: &mut Data, qpos: &[f64], qvel: &[f64]) -> Result<(), crate::SimError> {
     if qpos.len() != m.nq || qvel.len() != m.nv {
         return Err(crate::SimError::State(format!(

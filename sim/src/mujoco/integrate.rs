@@ -46,6 +46,9 @@ pub fn step(m: &Model, d: &mut Data) {
 
 fn euler(m: &Model, d: &mut Data) {
     forward(m, d);
+    // mj_advance: the next step's solver starts from this forward pass's acceleration (before
+    // the implicit damping, which MuJoCo applies to a copy).
+    d.qacc_warmstart.copy_from_slice(&d.qacc);
     let nv = m.nv;
     let h = m.opt.timestep;
     if m.dof_damping.iter().any(|&b| b > 0.0) {
@@ -166,5 +169,7 @@ fn rk4(m: &Model, d: &mut Data) {
         true,
         &mut d.qpos,
     );
+    // mj_advance: the next step's solver starts from the last stage's acceleration.
+    d.qacc_warmstart.copy_from_slice(&s.ak[3]);
     d.scratch = s;
 }

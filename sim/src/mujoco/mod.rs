@@ -2,8 +2,8 @@
 //! order a step runs them. [`forward()`] is mj_forward: [`crate::kinematics`] (shared with the
 //! rapier engine, whose state it poses), [`dynamics`] (CRBA mass matrix, RNE bias forces,
 //! passive forces and actuation), [`fluid`], [`collision`], [`constraint`] (the soft constraint
-//! rows) and [`solver`] (MuJoCo's convex problem); [`step()`] is mj_step ([`integrate`]: Euler or
-//! RK4).
+//! rows) and [`solver`] (MuJoCo's convex problem; [`pgs`], MuJoCo's PGS, where the model asks
+//! for it); [`step()`] is mj_step ([`integrate`]: Euler or RK4).
 
 pub mod collision;
 pub mod constraint;
@@ -11,6 +11,7 @@ pub mod dynamics;
 pub mod fluid;
 pub mod forward;
 pub mod integrate;
+pub mod pgs;
 pub mod solver;
 
 pub use forward::{forward, set_state};
