@@ -2,7 +2,7 @@
 //! tools/gen_traces.py from mujoco 4.0.1 + gymnasium 1.4.0) replayed through our env, with the
 //! targets of the simulator issue:
 //! - obs and reward as functions of state equal MuJoCo's to 1e-6 (Ant's and Humanoid's block by
-//!   block: qpos and qvel so; the blocks read from inside the step after one step, 1e-6 on
+//!   block: qpos and qvel so; the blocks read from inside the step after one step, 1e-12 on
 //!   constraint-free lines), `terminated` exactly; traces with non-default kwargs likewise;
 //! - onestep per-line max |next_qpos error| (median, p95, max, and max over lines with no active
 //!   constraint before or after), normalised next_qvel RMS, observation and reward after one step,
@@ -79,7 +79,8 @@ fn passive_forces_are_mujocos() {
 /// The observation blocks read from inside the step (Ant's and Humanoid's cinert, cvel,
 /// qfrc_actuator and cfrc_ext) after one step from each trace state: on lines with no active
 /// constraint before or after, where our step and MuJoCo's take the same path to ~1e-16, each
-/// block's max |error| / (1 + |MuJoCo's value|) is within 1e-6, as the state functions are; over
+/// block's max |error| / (1 + |MuJoCo's value|) is within 1e-12 (measured ~1e-14, once the free
+/// joint's RK4 stages turned as MuJoCo's, 2026-12-24); over
 /// all lines, within 100x what was measured (`in_step_block_bound`): there the solvers' tolerance
 /// (Newton, 1e-8) shows, in the contact forces most.
 #[test]
@@ -111,8 +112,8 @@ fn in_step_observation_blocks_match_after_one_step() {
             }
             let bound = in_step_block_bound(id, b.name);
             eprintln!("{id}: {}: constraint-free lines {free:.2e}, all lines {all:.2e} (bound {bound:.0e})", b.name);
-            if !(free <= 1e-6) {
-                failures.push(format!("{id}: {} on constraint-free lines {free:.3e} above 1e-6", b.name));
+            if !(free <= 1e-12) {
+                failures.push(format!("{id}: {} on constraint-free lines {free:.3e} above 1e-12", b.name));
             }
             if !(all <= bound) {
                 failures.push(format!("{id}: {} over all lines {all:.3e} above its bound {bound:.3e}", b.name));
@@ -124,19 +125,20 @@ fn in_step_observation_blocks_match_after_one_step() {
 
 /// 100x the max relative error of an in-step block over all lines of an id's trace, measured
 /// on the committed traces (mujoco 4.0.1, AMD EPYC 7003 series with AVX2, 2026-12-18; Humanoid's
-/// cvel and cfrc_ext on 2026-12-24, once its PGS was MuJoCo's).
+/// and Ant's on 2026-12-24, once Humanoid's PGS was MuJoCo's and their free joints' RK4 stages
+/// turned as MuJoCo's).
 /// A trace with non-default keyword parameters takes its id's bounds (the largest figure of the
 /// id's traces); 1e-13 stands for an exact 0 (qfrc_actuator is the control times the gear).
 fn in_step_block_bound(name: &str, block: &str) -> f64 {
     let id = name.split_once('.').map_or(name, |(id, _)| id);
     match (id, block) {
-        ("Ant-v4", "cfrc_ext") => 3e-2,
-        ("Ant-v5", "cfrc_ext") => 5e-2,
-        ("Humanoid-v4", "cinert") => 7e-5,
+        ("Ant-v4", "cfrc_ext") => 6e-11,
+        ("Ant-v5", "cfrc_ext") => 6e-7,
+        ("Humanoid-v4", "cinert") => 2e-6,
         ("Humanoid-v4", "cvel") => 9e-4,
         ("Humanoid-v4", "cfrc_ext") => 8e-2,
-        ("Humanoid-v5", "cinert") => 9e-5,
-        ("Humanoid-v5", "cvel") => 5e-4,
+        ("Humanoid-v5", "cinert") => 2e-6,
+        ("Humanoid-v5", "cvel") => 6e-4,
         ("Humanoid-v5", "cfrc_ext") => 5e-2,
         ("Humanoid-v4" | "Humanoid-v5", "qfrc_actuator") => 1e-13,
         (other, _) => panic!("no bound for {other}'s {block}: measure it and add it here"),
@@ -230,20 +232,21 @@ fn onestep_replay_meets_the_targets() {
 
 /// The bounds per id: 100 times the figure measured on the committed traces (what
 /// `onestep_replay_meets_the_targets` prints; mujoco 4.0.1, AMD EPYC with AVX2, 2026-12-16;
-/// Humanoid's on 2026-12-24, once its PGS was MuJoCo's), never
+/// Ant's and Humanoid's on 2026-12-24, once Humanoid's PGS was MuJoCo's and their free joints'
+/// RK4 stages turned as MuJoCo's), never
 /// below 1e-13 (where the measurement is ~1e-16, a few roundings on another CPU stay far inside
 /// it; nothing of a different model does). Rollouts through contacts are chaotic, so their
 /// bounds at 25 and 50 steps are loose where the measurement is.
 fn bounds(name: &str) -> Figures {
     let [median, p95, max, free_max, qvel_rms, obs_rel, reward, r10, r25, r50] = match name {
-        "Ant-v4" => [7e-7, 3e-5, 3e-4, 4e-7, 2e-4, 5e-3, 3e-3, 9e-5, 2e-1, 2e2],
-        "Ant-v5" => [7e-7, 2e-5, 2e-4, 5e-8, 2e-4, 5e-2, 3e-3, 3e-4, 2e-2, 3e1],
+        "Ant-v4" => [1e-13, 1e-13, 2e-13, 2e-13, 4e-13, 6e-11, 3e-12, 8e-13, 7e-11, 4e-8],
+        "Ant-v5" => [1e-13, 1e-13, 2e-7, 1e-13, 4e-7, 2e-5, 2e-6, 8e-13, 4e-11, 6e-6],
         "HalfCheetah-v4" => [1e-13, 4e-13, 7e-12, 4e-13, 2e-12, 4e-11, 7e-12, 5e-12, 2e-9, 4e-4],
         "HalfCheetah-v5" => [1e-13, 6e-13, 2e-11, 6e-13, 7e-12, 7e-10, 2e-11, 2e-11, 4e-10, 1e-6],
         "Hopper-v4" => [1e-13, 1e-13, 2e-6, 1e-13, 5e-6, 3e-4, 9e-6, 4e-5, 8e-5, 2e-4],
         "Hopper-v5" => [1e-13, 1e-13, 1e-6, 1e-13, 3e-6, 3e-4, 7e-6, 3e-5, 8e-5, 2e-4],
-        "Humanoid-v4" => [2e-8, 2e-6, 6e-6, 1e-7, 2e-5, 8e-2, 7e-4, 9e-8, 8e-6, 7e-5],
-        "Humanoid-v5" => [2e-8, 2e-6, 5e-6, 7e-8, 8e-6, 5e-2, 2e-3, 7e-7, 2e-5, 2e-5],
+        "Humanoid-v4" => [1e-13, 2e-6, 6e-6, 2e-13, 2e-5, 8e-2, 9e-6, 3e-10, 8e-6, 7e-5],
+        "Humanoid-v5" => [1e-13, 2e-6, 5e-6, 2e-13, 8e-6, 5e-2, 7e-4, 7e-7, 2e-5, 2e-5],
         "InvertedPendulum-v4" => [1e-13, 1e-13, 1e-13, 1e-13, 1e-13, 4e-13, 1e-13, 1e-13, 1e-13, 2e-13],
         "InvertedPendulum-v5" => [1e-13, 1e-13, 9e-7, 1e-13, 7e-7, 5e-5, 1e-13, 1e-13, 3e-13, 9e-7],
         "Swimmer-v4" => [1e-13, 1e-13, 1e-13, 1e-13, 1e-13, 7e-13, 3e-13, 1e-13, 2e-13, 6e-13],

@@ -290,13 +290,11 @@ def test_time_limit():
         assert gym.spec(f"locomotion/{env_id}").max_episode_steps == 1000
 
 
-# Tolerances per id, (state, observation and reward): issue 47 asks 1e-9. Humanoid-v4 (PGS,
-# warm-started from the last step, as MuJoCo's) meets it in state but for roundings (qpos and qvel
-# within 2e-9 over these steps, mujoco 4.0.1, 2026-12-24); its observation and reward read the
-# last Runge-Kutta stage's poses and forces (cvel, cfrc_ext of ~1e3, the mass centre's velocity),
-# where our free joint's stage quaternion differs from MuJoCo 4.0.1's by ~1e-9 (unexplained: the
-# stage formula reproduces its final state to 1e-11, not its stage): up to 5e-7 and 1.4e-6.
-ATOL = {"Hopper-v4": (1e-9, 1e-9), "HalfCheetah-v5": (1e-9, 1e-9), "Ant-v4": (1e-9, 1e-9), "Humanoid-v4": (1e-8, 1e-5)}
+# Tolerances per id, (state, observation and reward): issue 47's 1e-9 on every id. Measured over
+# 24 steps from eight perturbed states (mujoco 4.0.1, 2026-12-24): Humanoid-v4 (PGS, warm-started
+# from the last step as MuJoCo's) within 1.2e-13 in state and observation and 8e-15 in reward,
+# Ant-v4 within 1.3e-14.
+ATOL = {"Hopper-v4": (1e-9, 1e-9), "HalfCheetah-v5": (1e-9, 1e-9), "Ant-v4": (1e-9, 1e-9), "Humanoid-v4": (1e-9, 1e-9)}
 
 
 @pytest.mark.parametrize("env_id", list(ATOL))

@@ -29,7 +29,9 @@
 //! when the pyramid took MuJoCo's contact frame along a capsule's axis. On the MuJoCo engine,
 //! Humanoid's cases were regenerated when its solver became MuJoCo's PGS, warm-started (before:
 //! the exact minimiser), and those of Humanoid and Hopper with long contact episodes when the
-//! contacts took MuJoCo's order (body pairs by id): the exact solve's sums round differently.
+//! contacts took MuJoCo's order (body pairs by id): the exact solve's sums round differently;
+//! then Ant's and Humanoid's when RK4 turned their free joint's orientation as MuJoCo 4.0.1 does
+//! (Runge-Kutta-Munthe-Kaas).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -159,10 +161,10 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Swimmer-v5", r#"{}"#, 0x6621daafb1f6d141),
     ("HalfCheetah-v4", r#"{}"#, 0x5cf237134210415d),
     ("HalfCheetah-v5", r#"{}"#, 0x9062cd5c9ca9dd07),
-    ("Ant-v4", r#"{}"#, 0x0eafa819e5ee07f1),
-    ("Ant-v5", r#"{}"#, 0x0ebd46bd8b83f789),
-    ("Humanoid-v4", r#"{}"#, 0xe2657eeb208802f9),
-    ("Humanoid-v5", r#"{}"#, 0x75782782eabcd4f6),
+    ("Ant-v4", r#"{}"#, 0x990f03fa1dfa243f),
+    ("Ant-v5", r#"{}"#, 0x44121c84c1cee703),
+    ("Humanoid-v4", r#"{}"#, 0x7c6ca2f3892e625a),
+    ("Humanoid-v5", r#"{}"#, 0x90aa05da6b2e5b9f),
     (
         "Hopper-v4",
         r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
@@ -247,8 +249,8 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Ant-v5", r#"{"physics": "rapier"}"#, 0x35e549d30edbe5b5),
     ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x109ae8e3aed2f988),
     ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x715dc283651de2ed),
-    ("Ant-v4", r#"{"use_contact_forces": true}"#, 0x128a3954245115e5),
-    ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x8213a89be29a9657),
+    ("Ant-v4", r#"{"use_contact_forces": true}"#, 0xc32fc389a33ea7cd),
+    ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x7ddc9c4134728548),
     ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xd35e3554e489e6fa),
     (
         "Hopper-v5",
@@ -259,11 +261,11 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Swimmer-v5", r#"{"exclude_current_positions_from_observation": false}"#, 0x3c4581d6a7e0134b),
     ("HalfCheetah-v5", r#"{"exclude_current_positions_from_observation": false}"#, 0xee1b29559a855137),
     ("InvertedPendulum-v5", r#"{"reset_noise_scale": 0.1}"#, 0xfa44ab6125a2d527),
-    ("Ant-v5", r#"{"include_cfrc_ext_in_observation": false, "main_body": "torso"}"#, 0x6d9b8b325b87575d),
+    ("Ant-v5", r#"{"include_cfrc_ext_in_observation": false, "main_body": "torso"}"#, 0xfe4acf9cfe8bc2b8),
     (
         "Humanoid-v5",
         r#"{"include_cinert_in_observation": false, "include_cvel_in_observation": false}"#,
-        0xf55fa39496c45ed3,
+        0xab54391af6c9c870,
     ),
 ];
 

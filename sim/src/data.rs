@@ -117,6 +117,10 @@ pub(crate) struct Scratch {
     pub qk: [Vec<f64>; 4],
     pub vk: [Vec<f64>; 4],
     pub ak: [Vec<f64>; 4],
+    /// RK4 stages' rotation rates in the exponential's coordinates (free joints; RKMK) and the
+    /// stage's rotation from q0.
+    pub rk: [Vec<f64>; 4],
+    pub thetak: Vec<f64>,
     pub qtmp: Vec<f64>,
     /// A contact point's translational Jacobian (3 x nv) while its rows are built.
     pub contact_jac: Vec<f64>,
@@ -173,6 +177,8 @@ impl Data {
         s.vk = [z(nv), z(nv), z(nv), z(nv)];
         s.qk = [z(m.nq), z(m.nq), z(m.nq), z(m.nq)];
         s.ak = [z(nv), z(nv), z(nv), z(nv)];
+        s.rk = [z(nv), z(nv), z(nv), z(nv)];
+        s.thetak = z(nv);
         d
     }
 }

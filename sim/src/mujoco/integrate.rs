@@ -74,17 +74,18 @@ fn euler(m: &Model, d: &mut Data) {
     d.scratch.q0 = q0;
 }
 
-/// RK4 position update: out = q0 + h * sum_j w_j * qdot(q_j, v_j), with qpos treated as a plain
-/// vector, as MuJoCo 4.0.1's RK4 does: a free joint's quaternion moves along
-/// qdot = 1/2 q_j (x) (0, w_local) of the stage's own (unnormalised) quaternion, and only the final
-/// update is normalised (kinematics normalise stage quaternions when they use them). Measured
-/// against mj_RungeKutta: integrating each stage on the rotation manifold instead leaves 1e-6 per
-/// step on a free body, normalising the stages 1e-4 under stiff joint-limit forces.
+/// RK4 position update: out = q0 + h * sum_j w_j * v_j for hinge, slide and a free joint's
+/// position; a free joint's orientation as MuJoCo 4.0.1 integrates it, Runge-Kutta-Munthe-Kaas:
+/// out = q0 (x) exp(theta) with theta = h * sum_j w_j * k_j, where k_j, the stage's rotation rate
+/// in the exponential's coordinates, is `rkmk_rates` of the stage (measured against mj_RungeKutta
+/// on a lone tumbling body: its last stage and its final state to the bit; the stages as plain
+/// vectors along qdot = 1/2 q (x) w leave 4e-7 in the last stage, on the rotation manifold with
+/// the mean rate 3e-7 in the final state). Only the final update is normalised.
 fn rk_positions(
     m: &Model,
     q0: &[f64],
-    qs: &[&[f64]],
     vs: &[&[f64]],
+    ks: &[&[f64]],
     w: &[f64],
     h: f64,
     normalize: bool,
@@ -104,25 +105,47 @@ fn rk_positions(
             out[a + k] = x;
         }
         if j.kind == JointKind::Free {
-            let mut acc = Quaternion::new(q0[a + 3], q0[a + 4], q0[a + 5], q0[a + 6]);
-            for ((q, v), wt) in qs.iter().zip(vs).zip(w) {
-                let qj = Quaternion::new(q[a + 3], q[a + 4], q[a + 5], q[a + 6]);
-                let om = Quaternion::new(0.0, v[b + 3], v[b + 4], v[b + 5]);
-                acc += (qj * om) * (0.5 * h * wt);
+            let mut theta = Vector3::zeros();
+            for (kj, wt) in ks.iter().zip(w) {
+                theta += Vector3::new(kj[b + 3], kj[b + 4], kj[b + 5]) * (h * wt);
             }
-            let n = acc.norm();
-            let acc = if !normalize {
-                acc
+            let q = Quaternion::new(q0[a + 3], q0[a + 4], q0[a + 5], q0[a + 6])
+                * UnitQuaternion::from_scaled_axis(theta).into_inner();
+            let n = q.norm();
+            let q = if !normalize {
+                q
             } else if n > 0.0 {
-                acc / n
+                q / n
             } else {
                 Quaternion::new(1.0, 0.0, 0.0, 0.0)
             };
-            out[a + 3] = acc.w;
-            out[a + 4] = acc.i;
-            out[a + 5] = acc.j;
-            out[a + 6] = acc.k;
+            out[a + 3] = q.w;
+            out[a + 4] = q.i;
+            out[a + 5] = q.j;
+            out[a + 6] = q.k;
         }
+    }
+}
+
+/// A stage's rotation rates in the exponential's coordinates (RKMK): for each free joint, with
+/// theta the stage's rotation from q0 and w its angular velocity (body frame),
+/// k = dexp^-1_theta(w) = w + 1/2 theta x w + c theta x (theta x w),
+/// c = (1 - (t/2) cot(t/2)) / t^2 (t = |theta|; its limit 1/12 at 0). Other dofs are left alone.
+fn rkmk_rates(m: &Model, theta: &[f64], v: &[f64], out: &mut [f64]) {
+    for j in &m.joints {
+        if j.kind != JointKind::Free {
+            continue;
+        }
+        let b = j.dof_adr + 3;
+        let th = Vector3::new(theta[b], theta[b + 1], theta[b + 2]);
+        let w = Vector3::new(v[b], v[b + 1], v[b + 2]);
+        let t = th.norm();
+        let c = if t > 1e-4 { (1.0 - 0.5 * t / (0.5 * t).tan()) / (t * t) } else { 1.0 / 12.0 + t * t / 720.0 };
+        let thw = th.cross(&w);
+        let k = w + thw * 0.5 + th.cross(&thw) * c;
+        out[b] = k.x;
+        out[b + 1] = k.y;
+        out[b + 2] = k.z;
     }
 }
 
@@ -139,15 +162,17 @@ fn rk4(m: &Model, d: &mut Data) {
     s.qk[0].copy_from_slice(&d.qpos);
     s.vk[0].copy_from_slice(&d.qvel);
     s.ak[0].copy_from_slice(&d.qacc);
+    // Stage 0 starts at q0: theta = 0, so its rates are its angular velocity.
+    s.rk[0].copy_from_slice(&d.qvel);
     for i in 1..4 {
         let a = A[i - 1];
         for k in 0..nv {
             s.vk[i][k] = s.v0[k] + h * a * s.ak[i - 1][k];
+            s.thetak[k] = h * a * s.rk[i - 1][k];
         }
-        {
-            let (done, rest) = s.qk.split_at_mut(i);
-            rk_positions(m, &s.q0, &[&done[i - 1]], &[&s.vk[i - 1]], &[a], h, false, &mut rest[0]);
-        }
+        rk_positions(m, &s.q0, &[&s.vk[i - 1]], &[&s.rk[i - 1]], &[a], h, false, &mut s.qk[i]);
+        s.rk[i].copy_from_slice(&s.vk[i]);
+        rkmk_rates(m, &s.thetak, &s.vk[i], &mut s.rk[i]);
         d.qpos.copy_from_slice(&s.qk[i]);
         d.qvel.copy_from_slice(&s.vk[i]);
         d.scratch = std::mem::take(&mut s);
@@ -162,8 +187,8 @@ fn rk4(m: &Model, d: &mut Data) {
     rk_positions(
         m,
         &s.q0,
-        &[&s.qk[0], &s.qk[1], &s.qk[2], &s.qk[3]],
         &[&s.vk[0], &s.vk[1], &s.vk[2], &s.vk[3]],
+        &[&s.rk[0], &s.rk[1], &s.rk[2], &s.rk[3]],
         &B,
         h,
         true,
