@@ -134,12 +134,12 @@ fn in_step_block_bound(name: &str, block: &str) -> f64 {
     match (id, block) {
         ("Ant-v4", "cfrc_ext") => 6e-11,
         ("Ant-v5", "cfrc_ext") => 6e-7,
-        ("Humanoid-v4", "cinert") => 2e-6,
-        ("Humanoid-v4", "cvel") => 9e-4,
-        ("Humanoid-v4", "cfrc_ext") => 8e-2,
-        ("Humanoid-v5", "cinert") => 2e-6,
-        ("Humanoid-v5", "cvel") => 6e-4,
-        ("Humanoid-v5", "cfrc_ext") => 5e-2,
+        ("Humanoid-v4", "cinert") => 5e-11,
+        ("Humanoid-v4", "cvel") => 3e-9,
+        ("Humanoid-v4", "cfrc_ext") => 4e-10,
+        ("Humanoid-v5", "cinert") => 8e-11,
+        ("Humanoid-v5", "cvel") => 3e-9,
+        ("Humanoid-v5", "cfrc_ext") => 2e-10,
         ("Humanoid-v4" | "Humanoid-v5", "qfrc_actuator") => 1e-13,
         (other, _) => panic!("no bound for {other}'s {block}: measure it and add it here"),
     }
@@ -245,8 +245,8 @@ fn bounds(name: &str) -> Figures {
         "HalfCheetah-v5" => [1e-13, 6e-13, 2e-11, 6e-13, 7e-12, 7e-10, 2e-11, 2e-11, 4e-10, 1e-6],
         "Hopper-v4" => [1e-13, 1e-13, 2e-6, 1e-13, 5e-6, 3e-4, 9e-6, 4e-5, 8e-5, 2e-4],
         "Hopper-v5" => [1e-13, 1e-13, 1e-6, 1e-13, 3e-6, 3e-4, 7e-6, 3e-5, 8e-5, 2e-4],
-        "Humanoid-v4" => [1e-13, 2e-6, 6e-6, 2e-13, 2e-5, 8e-2, 9e-6, 3e-10, 8e-6, 7e-5],
-        "Humanoid-v5" => [1e-13, 2e-6, 5e-6, 2e-13, 8e-6, 5e-2, 7e-4, 7e-7, 2e-5, 2e-5],
+        "Humanoid-v4" => [1e-13, 2e-13, 3e-10, 2e-13, 2e-11, 4e-9, 3e-12, 3e-10, 3e-10, 3e-10],
+        "Humanoid-v5" => [1e-13, 2e-13, 4e-10, 2e-13, 3e-11, 6e-9, 5e-11, 7e-10, 3e-9, 3e-9],
         "InvertedPendulum-v4" => [1e-13, 1e-13, 1e-13, 1e-13, 1e-13, 4e-13, 1e-13, 1e-13, 1e-13, 2e-13],
         "InvertedPendulum-v5" => [1e-13, 1e-13, 9e-7, 1e-13, 7e-7, 5e-5, 1e-13, 1e-13, 3e-13, 9e-7],
         "Swimmer-v4" => [1e-13, 1e-13, 1e-13, 1e-13, 1e-13, 7e-13, 3e-13, 1e-13, 2e-13, 6e-13],
@@ -281,9 +281,8 @@ fn floats(v: &serde_json::Value) -> Vec<f64> {
 /// Humanoid's solver is PGS, which stops short of the minimiser where its warm start, its sweep
 /// order, its momentum and its stopping rule put it. From MuJoCo's own state, control and
 /// qacc_warmstart, our forward pass gives MuJoCo's constraint rows in MuJoCo's order and its
-/// forces: within 1e-9 of the largest force on at least 95% of the cases (what is left is a
-/// discrete decision, a row's update undone or a sweep more, taken the other way on inputs that
-/// differ by roundings), within 1e-2 on all, and the acceleration alike.
+/// forces and acceleration, within 1e-9 of the largest on every case (measured 1.4e-12 at worst;
+/// the exact minimiser meets it on 81 of 120).
 #[test]
 fn pgs_forces_are_mujocos_from_mujocos_warm_start() {
     for name in ["Humanoid-v4.solver.jsonl.gz", "Humanoid-v5.solver.jsonl.gz"] {
@@ -310,7 +309,6 @@ fn pgs_forces_are_mujocos_from_mujocos_warm_start() {
             }
         }
         eprintln!("{name}: {close} of {} cases within 1e-9, worst {worst:.2e}", cases.len());
-        assert!(close * 100 >= cases.len() * 95, "{name}: only {close} of {} cases within 1e-9", cases.len());
-        assert!(worst <= 1e-2, "{name}: worst case {worst:.3e}");
+        assert_eq!(close, cases.len(), "{name}: only {close} of {} cases within 1e-9 (worst {worst:.3e})", cases.len());
     }
 }

@@ -31,7 +31,9 @@
 //! the exact minimiser), and those of Humanoid and Hopper with long contact episodes when the
 //! contacts took MuJoCo's order (body pairs by id): the exact solve's sums round differently;
 //! then Ant's and Humanoid's when RK4 turned their free joint's orientation as MuJoCo 4.0.1 does
-//! (Runge-Kutta-Munthe-Kaas).
+//! (Runge-Kutta-Munthe-Kaas), and Humanoid's when PGS's stopping test took the mass matrix's
+//! diagonal at the state (as 4.0.1) and the contacts within a body pair took MuJoCo's midphase
+//! order.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -163,8 +165,8 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("HalfCheetah-v5", r#"{}"#, 0x9062cd5c9ca9dd07),
     ("Ant-v4", r#"{}"#, 0x990f03fa1dfa243f),
     ("Ant-v5", r#"{}"#, 0x44121c84c1cee703),
-    ("Humanoid-v4", r#"{}"#, 0x7c6ca2f3892e625a),
-    ("Humanoid-v5", r#"{}"#, 0x90aa05da6b2e5b9f),
+    ("Humanoid-v4", r#"{}"#, 0xdd4171cebe4a8d96),
+    ("Humanoid-v5", r#"{}"#, 0x01985b69cc08ee28),
     (
         "Hopper-v4",
         r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
@@ -250,7 +252,7 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x109ae8e3aed2f988),
     ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x715dc283651de2ed),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0xc32fc389a33ea7cd),
-    ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x7ddc9c4134728548),
+    ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x729e176a4744734d),
     ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xd35e3554e489e6fa),
     (
         "Hopper-v5",
@@ -265,7 +267,7 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     (
         "Humanoid-v5",
         r#"{"include_cinert_in_observation": false, "include_cvel_in_observation": false}"#,
-        0xab54391af6c9c870,
+        0x3ff0f36a2a1b1804,
     ),
 ];
 

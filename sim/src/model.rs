@@ -219,9 +219,6 @@ pub struct Model {
     pub dof_armature: Vec<f64>,
     pub dof_damping: Vec<f64>,
     pub dof_invweight0: Vec<f64>,
-    /// The mean of M's diagonal at qpos0 (MuJoCo's stat.meaninertia): PGS scales its stopping
-    /// test by it.
-    pub mean_inertia: f64,
     /// MuJoCo's `qpos0`.
     pub qpos0: Vec<f64>,
 }

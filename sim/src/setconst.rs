@@ -1,13 +1,13 @@
 //! Model constants MuJoCo computes at compile time from the reference pose (mj_setConst):
 //! `dof_invweight0` and `body_invweight0`, the diagonal approximations of J M^-1 J' that scale
-//! the constraint regulariser, and `stat.meaninertia`.
+//! the constraint regulariser.
 
 use crate::data::Data;
 use crate::kinematics::{add_point_jacobian, add_rot_jacobian, positions};
 use crate::model::{JointKind, Model};
 use crate::mujoco::dynamics::{cholesky, cholesky_solve, mass_matrix};
 
-/// Fill `m.dof_invweight0`, each body's `invweight0` and `m.mean_inertia` at qpos0.
+/// Fill `m.dof_invweight0` and each body's `invweight0` at qpos0.
 pub fn set_invweights(m: &mut Model) {
     let nv = m.nv;
     if nv == 0 {
@@ -16,7 +16,6 @@ pub fn set_invweights(m: &mut Model) {
     let mut d = Data::new(m);
     positions(m, &mut d);
     mass_matrix(m, &mut d);
-    m.mean_inertia = (0..nv).map(|i| d.qm[i * nv + i]).sum::<f64>() / nv as f64;
     let mut l = d.qm.clone();
     if !cholesky(&mut l, nv) {
         return;

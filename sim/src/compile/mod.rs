@@ -98,7 +98,6 @@ fn compile(robot: urdf_rs::Robot, side: Sidecar, origin: &str) -> Result<Model, 
         dof_armature: b.dof_armature,
         dof_damping: b.dof_damping,
         dof_invweight0: vec![0.0; nv],
-        mean_inertia: 1.0,
         qpos0: b.qpos0,
     };
     model.pairs = pairs::candidate_pairs(&model);

@@ -56,15 +56,13 @@ pub(crate) fn candidate_pairs(m: &Model) -> Vec<GeomPair> {
             pairs.push(mix(m, g1, g2));
         }
     }
-    // MuJoCo's contact order (mj_collision): body pairs by signature (lower body id first), then
-    // within a body pair the lower body's geoms by id, each against the other's by id. The
-    // order reaches PGS, whose sweep order is a fixed permutation of the rows (Humanoid's).
+    // MuJoCo's contact order (mj_collision): body pairs by signature (lower body id first); within
+    // a body pair, by the contact's geoms (the lower-typed first, as the pair stores them), as
+    // its midphase sorts them. The order reaches PGS, whose sweep order is a fixed permutation of
+    // the rows (Humanoid's).
     let key = |p: &GeomPair| {
-        let (mut a, mut b) = (p.g1, p.g2);
-        if m.geoms[a].body > m.geoms[b].body {
-            std::mem::swap(&mut a, &mut b);
-        }
-        (m.geoms[a].body, m.geoms[b].body, a, b)
+        let (b1, b2) = (m.geoms[p.g1].body, m.geoms[p.g2].body);
+        (b1.min(b2), b1.max(b2), p.g1, p.g2)
     };
     pairs.sort_by_key(key);
     pairs

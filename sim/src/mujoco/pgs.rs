@@ -106,7 +106,11 @@ pub fn solve(m: &Model, d: &mut Data) {
     s.active.clear();
     s.active.extend(0..nefc);
     let mut rng = Pcg32::mujocos();
-    let scale = 1.0 / (m.mean_inertia * nv.max(1) as f64);
+    // The stopping test's scale: MuJoCo 4.0.1 takes the mean of M's diagonal at the current state
+    // (measured: its improvements over ours were meaninertia / mean diag M(q) before; the
+    // engine_solver.c of 3.12 names stat.meaninertia, qpos0's).
+    let mean_diag = (0..nv).map(|i| d.qm[i * nv + i]).sum::<f64>() / nv as f64;
+    let scale = 1.0 / (mean_diag * nv.max(1) as f64);
     s.force_prev.copy_from_slice(force);
     let mut momentum_k: i64 = 0;
     for iter in 0..m.opt.iterations {
