@@ -204,8 +204,11 @@ mod free_flight_tests {
     /// The robots with a free root in free flight (every joint inside its range, every dof
     /// moving, random controls) on MuJoCo's Euler integrator: one rapier substep with Euler
     /// positions is the MuJoCo engine's step. Measured: Ant 1.3e-13 / 2.7e-11 in qpos / qvel;
-    /// Humanoid 5.6e-8 / 2.0e-5, the residual on the root's vertical velocity (not yet
-    /// explained; asserted at 10x). Issue 44, item 5.
+    /// Humanoid 5.6e-8 / 2.0e-5, all of it in the root's linear velocity (every other dof within
+    /// 2e-10): rapier steps the root's centre of mass, MuJoCo its frame origin, 3.5 cm apart on
+    /// Humanoid's torso (on Ant's they coincide), and the two semi-implicit steps differ by
+    /// h^2 terms in w x (w x r) (at rest it shrinks ~6x per halving of h). Asserted at 10x.
+    /// Issue 44, item 5.
     #[test]
     fn free_flight_is_mujocos_euler_step() {
         for (name, qpos_bound, qvel_bound) in [("ant", 1e-10, 1e-9), ("humanoid", 6e-7, 2e-4)] {
