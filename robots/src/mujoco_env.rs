@@ -82,7 +82,7 @@ impl MujocoEnv {
         // mj_resetData zeroes ctrl (Humanoid's observation shows qfrc_actuator of the reset state)
         // and the solver's warm start (an episode from a seed is the same whatever came before).
         self.data.ctrl.iter_mut().for_each(|c| *c = 0.0);
-        self.data.qacc_warmstart.iter_mut().for_each(|a| *a = 0.0);
+        self.data.qacc_warmstart.fill(0.0);
     }
 
     /// Gymnasium's `reset` + `reset_model`: reseed when `seed` is given, restart the episode and set
@@ -138,7 +138,7 @@ impl MujocoEnv {
             && self.data.qvel.iter().all(|x| x.is_finite() && x.abs() < MAX_ABS_QVEL);
         if !stable {
             let (q, v) = (self.saved_qpos.clone(), self.saved_qvel.clone());
-            self.data.qacc_warmstart.iter_mut().for_each(|a| *a = 0.0);
+            self.data.qacc_warmstart.fill(0.0);
             self.engine.set_state(&self.model, &mut self.data, &q, &v)?;
         }
         Ok(stable)
@@ -172,7 +172,7 @@ impl MujocoEnv {
     pub fn restore_episode_state(&mut self, s: &EpisodeState) -> Result<(), EnvError> {
         let bad = |msg: String| EnvError::Checkpoint { what: "episode state".into(), msg };
         match s.qacc_warmstart.len() {
-            0 => self.data.qacc_warmstart.iter_mut().for_each(|a| *a = 0.0),
+            0 => self.data.qacc_warmstart.fill(0.0),
             n if n == self.model.nv => self.data.qacc_warmstart.copy_from_slice(&s.qacc_warmstart),
             n => return Err(bad(format!("{n} qacc_warmstart values for {} dofs", self.model.nv))),
         }

@@ -104,9 +104,8 @@ pub(crate) struct Scratch {
     pub w: Vec<f64>,
     pub amat: Vec<f64>,
     pub gmat: Vec<f64>,
-    /// PGS: the dual's matrix J M^-1 J' + R, its inverse diagonal, and the forces of the sweep
-    /// before and of the extrapolated point (momentum).
-    pub ar: Vec<f64>,
+    /// PGS: the inverse diagonal of its dual's matrix (J M^-1 J' + R, in `amat`), and the forces
+    /// of the sweep before and of the extrapolated point (momentum).
     pub arinv: Vec<f64>,
     pub force_prev: Vec<f64>,
     pub force_momentum: Vec<f64>,
@@ -117,10 +116,8 @@ pub(crate) struct Scratch {
     pub qk: [Vec<f64>; 4],
     pub vk: [Vec<f64>; 4],
     pub ak: [Vec<f64>; 4],
-    /// RK4 stages' rotation rates in the exponential's coordinates (free joints; RKMK) and the
-    /// stage's rotation from q0.
+    /// RK4 stages' rotation rates in the exponential's coordinates (free joints; RKMK).
     pub rk: [Vec<f64>; 4],
-    pub thetak: Vec<f64>,
     pub qtmp: Vec<f64>,
     /// A contact point's translational Jacobian (3 x nv) while its rows are built.
     pub contact_jac: Vec<f64>,
@@ -178,7 +175,6 @@ impl Data {
         s.qk = [z(m.nq), z(m.nq), z(m.nq), z(m.nq)];
         s.ak = [z(nv), z(nv), z(nv), z(nv)];
         s.rk = [z(nv), z(nv), z(nv), z(nv)];
-        s.thetak = z(nv);
         d
     }
 }

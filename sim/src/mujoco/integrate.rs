@@ -128,16 +128,17 @@ fn rk_positions(
 }
 
 /// A stage's rotation rates in the exponential's coordinates (RKMK): for each free joint, with
-/// theta the stage's rotation from q0 and w its angular velocity (body frame),
-/// k = dexp^-1_theta(w) = w + 1/2 theta x w + c theta x (theta x w),
-/// c = (1 - (t/2) cot(t/2)) / t^2 (t = |theta|; its limit 1/12 at 0). Other dofs are left alone.
-fn rkmk_rates(m: &Model, theta: &[f64], v: &[f64], out: &mut [f64]) {
+/// theta = `step` * (the stage before's rates), the stage's rotation from q0, and w its angular
+/// velocity (body frame), k = dexp^-1_theta(w) = w + 1/2 theta x w + c theta x (theta x w),
+/// c = (1 - (t/2) cot(t/2)) / t^2 (t = |theta|; its limit 1/12 at 0). Only a free joint's
+/// angular entries of `out` are written.
+fn rkmk_rates(m: &Model, prev: &[f64], step: f64, v: &[f64], out: &mut [f64]) {
     for j in &m.joints {
         if j.kind != JointKind::Free {
             continue;
         }
         let b = j.dof_adr + 3;
-        let th = Vector3::new(theta[b], theta[b + 1], theta[b + 2]);
+        let th = Vector3::new(prev[b], prev[b + 1], prev[b + 2]) * step;
         let w = Vector3::new(v[b], v[b + 1], v[b + 2]);
         let t = th.norm();
         let c = if t > 1e-4 { (1.0 - 0.5 * t / (0.5 * t).tan()) / (t * t) } else { 1.0 / 12.0 + t * t / 720.0 };
@@ -162,17 +163,17 @@ fn rk4(m: &Model, d: &mut Data) {
     s.qk[0].copy_from_slice(&d.qpos);
     s.vk[0].copy_from_slice(&d.qvel);
     s.ak[0].copy_from_slice(&d.qacc);
-    // Stage 0 starts at q0: theta = 0, so its rates are its angular velocity.
+    // Stage 0 starts at q0: theta = 0, so its rates are its angular velocity (only a free
+    // joint's angular entries of the rates are read).
     s.rk[0].copy_from_slice(&d.qvel);
     for i in 1..4 {
         let a = A[i - 1];
         for k in 0..nv {
             s.vk[i][k] = s.v0[k] + h * a * s.ak[i - 1][k];
-            s.thetak[k] = h * a * s.rk[i - 1][k];
         }
         rk_positions(m, &s.q0, &[&s.vk[i - 1]], &[&s.rk[i - 1]], &[a], h, false, &mut s.qk[i]);
-        s.rk[i].copy_from_slice(&s.vk[i]);
-        rkmk_rates(m, &s.thetak, &s.vk[i], &mut s.rk[i]);
+        let (done, rest) = s.rk.split_at_mut(i);
+        rkmk_rates(m, &done[i - 1], h * a, &s.vk[i], &mut rest[0]);
         d.qpos.copy_from_slice(&s.qk[i]);
         d.qvel.copy_from_slice(&s.vk[i]);
         d.scratch = std::mem::take(&mut s);

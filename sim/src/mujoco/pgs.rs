@@ -12,6 +12,7 @@
 use crate::data::Data;
 use crate::model::Model;
 use crate::mujoco::dynamics::solve_tree;
+use crate::mujoco::solver::{dot, project_rows};
 
 /// A change of a row's dual cost above this undoes the row's update (MuJoCo's costChange).
 const COST_CHANGE_UNDO: f64 = 1e-10;
@@ -54,28 +55,16 @@ pub fn solve(m: &Model, d: &mut Data) {
     let nefc = d.efc.n;
     let s = &mut d.scratch;
     let e = &d.efc;
-    s.w.resize(nefc * nv, 0.0);
-    s.ar.resize(nefc * nefc, 0.0);
     s.rows_a.resize(nefc, 0.0);
     s.rows_b.resize(nefc, 0.0);
     s.arinv.resize(nefc, 0.0);
     s.force_prev.resize(nefc, 0.0);
     s.force_momentum.resize(nefc, 0.0);
     // AR = J M^-1 J' + R (mj_projectConstraint).
+    project_rows(m, &d.qld, e, &mut s.w, &mut s.amat);
+    let ar = &mut s.amat;
     for i in 0..nefc {
-        let wi = &mut s.w[i * nv..(i + 1) * nv];
-        wi.copy_from_slice(&e.j[i * nv..(i + 1) * nv]);
-        solve_tree(m, &d.qld, wi);
-    }
-    for i in 0..nefc {
-        for j in 0..=i {
-            let v = dot(&e.j[i * nv..(i + 1) * nv], &s.w[j * nv..(j + 1) * nv]);
-            s.ar[i * nefc + j] = v;
-            s.ar[j * nefc + i] = v;
-        }
-    }
-    for i in 0..nefc {
-        s.ar[i * nefc + i] += e.r[i];
+        ar[i * nefc + i] += e.r[i];
     }
     let b = &mut s.rows_b;
     for i in 0..nefc {
@@ -85,23 +74,22 @@ pub fn solve(m: &Model, d: &mut Data) {
     // or none when those cost more than nothing. A non-finite warm start (after a blow-up the env
     // rolled back) is none, as after mj_resetData.
     let force = &mut s.rows_a;
-    let finite = d.qacc_warmstart.iter().all(|x| x.is_finite());
-    for i in 0..nefc {
-        let jar = if finite { dot(&e.j[i * nv..(i + 1) * nv], &d.qacc_warmstart) - e.aref[i] } else { 0.0 };
-        force[i] = if jar < 0.0 { -e.d[i] * jar } else { 0.0 };
-    }
-    let mut cost = dot(force, b);
-    let mut quad = 0.0;
-    for i in 0..nefc {
-        quad += force[i] * dot(&s.ar[i * nefc..(i + 1) * nefc], force);
-    }
-    cost += 0.5 * quad;
-    if cost > 0.0 || !finite {
-        force.iter_mut().for_each(|f| *f = 0.0);
+    force.fill(0.0);
+    if d.qacc_warmstart.iter().all(|x| x.is_finite()) {
+        for i in 0..nefc {
+            let jar = dot(&e.j[i * nv..(i + 1) * nv], &d.qacc_warmstart) - e.aref[i];
+            if jar < 0.0 {
+                force[i] = -e.d[i] * jar;
+            }
+        }
+        let quad: f64 = (0..nefc).map(|i| force[i] * dot(&ar[i * nefc..(i + 1) * nefc], force)).sum();
+        if dot(force, b) + 0.5 * quad > 0.0 {
+            force.fill(0.0);
+        }
     }
     // The sweeps (solPGS), with Nesterov's momentum and O'Donoghue-Candes restarts.
     for i in 0..nefc {
-        s.arinv[i] = 1.0 / s.ar[i * nefc + i];
+        s.arinv[i] = 1.0 / ar[i * nefc + i];
     }
     s.active.clear();
     s.active.extend(0..nefc);
@@ -128,7 +116,7 @@ pub fn solve(m: &Model, d: &mut Data) {
         let mut improvement = 0.0;
         rng.shuffle(&mut s.active);
         for &i in s.active.iter() {
-            let res = b[i] + dot(&s.ar[i * nefc..(i + 1) * nefc], force);
+            let res = b[i] + dot(&ar[i * nefc..(i + 1) * nefc], force);
             let old = force[i];
             force[i] = (force[i] - res * s.arinv[i]).max(0.0);
             let delta = force[i] - old;
@@ -165,9 +153,4 @@ pub fn solve(m: &Model, d: &mut Data) {
         d.qacc[k] += d.qacc_smooth[k];
     }
     d.efc.force[..nefc].copy_from_slice(&force[..nefc]);
-}
-
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }

@@ -5,7 +5,7 @@
 //! The problem is strictly convex, so its minimiser does not depend on the solver: this is the
 //! acceleration MuJoCo's Newton solver converges to.
 
-use crate::data::Data;
+use crate::data::{Data, Efc};
 use crate::model::Model;
 use crate::mujoco::dynamics::{cholesky, cholesky_solve, solve_tree};
 
@@ -29,22 +29,9 @@ pub fn solve(m: &Model, d: &mut Data) {
     let e = &d.efc;
     s.rows_a.resize(nefc, 0.0);
     s.rows_b.resize(nefc, 0.0);
-    s.w.resize(nefc * nv, 0.0);
-    s.amat.resize(nefc * nefc, 0.0);
     s.tvec.resize(nefc, 0.0);
     s.gmat.resize(nefc * nefc, 0.0);
-    for i in 0..nefc {
-        let wi = &mut s.w[i * nv..(i + 1) * nv];
-        wi.copy_from_slice(&e.j[i * nv..(i + 1) * nv]);
-        solve_tree(m, &d.qld, wi);
-    }
-    for i in 0..nefc {
-        for j in 0..=i {
-            let v = dot(&e.j[i * nv..(i + 1) * nv], &s.w[j * nv..(j + 1) * nv]);
-            s.amat[i * nefc + j] = v;
-            s.amat[j * nefc + i] = v;
-        }
-    }
+    project_rows(m, &d.qld, e, &mut s.w, &mut s.amat);
     let x = &mut d.qacc;
     let a0 = &d.qacc_smooth;
     let jar = &mut s.rows_a;
@@ -165,7 +152,27 @@ pub fn solve(m: &Model, d: &mut Data) {
     d.efc.force[..nefc].copy_from_slice(&s.rows_a[..nefc]);
 }
 
+/// The rows projected through the inverse mass matrix: `w` = M^-1 J' (row i of `w` is
+/// M^-1 J_i', from the factored `qld`) and `a` = J M^-1 J' (nefc x nefc, symmetric).
+pub(crate) fn project_rows(m: &Model, qld: &[f64], e: &Efc, w: &mut Vec<f64>, a: &mut Vec<f64>) {
+    let (nv, nefc) = (m.nv, e.n);
+    w.resize(nefc * nv, 0.0);
+    a.resize(nefc * nefc, 0.0);
+    for i in 0..nefc {
+        let wi = &mut w[i * nv..(i + 1) * nv];
+        wi.copy_from_slice(&e.j[i * nv..(i + 1) * nv]);
+        solve_tree(m, qld, wi);
+    }
+    for i in 0..nefc {
+        for j in 0..=i {
+            let v = dot(&e.j[i * nv..(i + 1) * nv], &w[j * nv..(j + 1) * nv]);
+            a[i * nefc + j] = v;
+            a[j * nefc + i] = v;
+        }
+    }
+}
+
 #[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
