@@ -227,6 +227,10 @@ fn bad_physics_choices_are_errors() {
     assert!(e.contains("'rapier_coriolis'") && e.contains("rapier"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_coriolis": "semi"}));
     assert!(e.contains("'rapier_coriolis'") && e.contains("explicit, implicit"), "{e}");
+    let e = err("Hopper-v4", json!({"rapier_mass_matrix": "tree"}));
+    assert!(e.contains("'rapier_mass_matrix'") && e.contains("rapier"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_mass_matrix": "sparse"}));
+    assert!(e.contains("'rapier_mass_matrix'") && e.contains("tree, dense"), "{e}");
     let e = err("Hopper-v4", json!({"rapier_positions": "trapezoid"}));
     assert!(e.contains("'rapier_positions'") && e.contains("rapier"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_positions": "rk4"}));

@@ -129,7 +129,9 @@ impl<'a> Kwargs<'a> {
     /// "rapier") and, with rapier, `rapier_substeps` (solver substeps per timestep; default by
     /// the model's integrator, `sim::rapier::default_substeps`), `rapier_iterations` (the
     /// solver's Gauss-Seidel sweeps per substep; default the model's, `sim::rapier::default_iterations`), `rapier_coriolis`
-    /// ("explicit", the default, or "implicit", rapier's own: `sim::rapier::Coriolis`) and
+    /// ("explicit", the default, or "implicit", rapier's own: `sim::rapier::Coriolis`),
+    /// `rapier_mass_matrix` ("tree", the default, or "dense", rapier's own:
+    /// `sim::rapier::MassMatrix`) and
     /// `rapier_positions` ("euler" or "trapezoid"; default by the model's integrator,
     /// `sim::rapier::default_positions`) and `rapier_constraints` ("rapier", the default, or
     /// "mujoco": the MuJoCo engine's constraint forces, a diagnostic, `sim::rapier::Constraints`)
@@ -143,6 +145,7 @@ impl<'a> Kwargs<'a> {
         let rapier_substeps = self.rapier_count("rapier_substeps", physics)?;
         let rapier_iterations = self.rapier_count("rapier_iterations", physics)?;
         let rapier_coriolis = self.rapier_option("rapier_coriolis", physics)?.unwrap_or_default();
+        let rapier_mass_matrix = self.rapier_option("rapier_mass_matrix", physics)?.unwrap_or_default();
         let rapier_positions = self.rapier_option("rapier_positions", physics)?;
         let rapier_constraints = self.rapier_option("rapier_constraints", physics)?.unwrap_or_default();
         let rapier_limits = self.rapier_option("rapier_limits", physics)?.unwrap_or_default();
@@ -152,6 +155,7 @@ impl<'a> Kwargs<'a> {
             rapier_substeps,
             rapier_iterations,
             rapier_coriolis,
+            rapier_mass_matrix,
             rapier_positions,
             rapier_constraints,
             rapier_limits,

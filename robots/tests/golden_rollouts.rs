@@ -33,7 +33,10 @@
 //! then Ant's and Humanoid's when RK4 turned their free joint's orientation as MuJoCo 4.0.1 does
 //! (Runge-Kutta-Munthe-Kaas), and Humanoid's when PGS's stopping test took the mass matrix's
 //! diagonal at the state (as 4.0.1) and the contacts within a body pair took MuJoCo's midphase
-//! order.
+//! order. With patch 0005 the rapier engine assembles and factors the mass matrix along the tree
+//! by default (the same matrix to round-off, summed in another order): the defaults' rapier
+//! hashes were generated then, and two cases with `"rapier_mass_matrix": "dense"` keep the
+//! earlier defaults' hashes (the dense path is unchanged bit for bit).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -237,20 +240,22 @@ const GOLDEN: &[(&str, &str, u64)] = &[
         r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xc9d276ab53f5d9a8,
     ),
-    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0xbb0114bbcdd80db5),
-    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0x760684b210f9231f),
-    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0x8df4ff5848c381d8),
-    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0xa5db389c1bc4acd0),
-    ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0xae62c3e58f04c477),
-    ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0xc8657616e5d354e0),
-    ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0xf258374ed13e1daf),
-    ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0xf7f1011029b2f7a1),
-    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0xba2282a76cdbef71),
-    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0x62f78e122f271527),
-    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x6c315c17b22dff53),
-    ("Ant-v5", r#"{"physics": "rapier"}"#, 0x35e549d30edbe5b5),
-    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0x109ae8e3aed2f988),
-    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x715dc283651de2ed),
+    ("Hopper-v4", r#"{"physics": "rapier"}"#, 0xfe19836c81952b6f),
+    ("Hopper-v5", r#"{"physics": "rapier"}"#, 0xbc1c3df49e15970d),
+    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0x78e5bb14c8ec00b8),
+    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0xf96718f0d2c9a6b2),
+    ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0xb40d7a3b5eb2d629),
+    ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0x4c344c2cd76ef5f2),
+    ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0x0f500256a09dcbc4),
+    ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0xde4e0b6f5079f666),
+    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x67f5dfddb0f9b87e),
+    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0xcb06676b17568a10),
+    ("Ant-v4", r#"{"physics": "rapier"}"#, 0xcdfd691cad602e2c),
+    ("Ant-v5", r#"{"physics": "rapier"}"#, 0xeb0ec7266ff9deef),
+    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0xfd7e5fdd0387d1e3),
+    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x720c99e7df1c38e6),
+    ("Hopper-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#, 0xbb0114bbcdd80db5),
+    ("Humanoid-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#, 0x109ae8e3aed2f988),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0xc32fc389a33ea7cd),
     ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x729e176a4744734d),
     ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xd35e3554e489e6fa),
@@ -318,6 +323,8 @@ fn cases() -> Vec<(&'static str, &'static str)> {
     let mut c: Vec<(&str, &str)> = robots::ENV_IDS.iter().map(|&id| (id, "{}")).collect();
     c.extend(robots::ENV_IDS.iter().map(|&id| (id, upstream_rapier(id))));
     c.extend(robots::ENV_IDS.iter().map(|&id| (id, r#"{"physics": "rapier"}"#)));
+    c.push(("Hopper-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#));
+    c.push(("Humanoid-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#));
     c.push(("Ant-v4", r#"{"use_contact_forces": true}"#));
     c.push(("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#));
     c.push(("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#));

@@ -138,20 +138,21 @@ fn a_step_on_the_mujoco_engine_allocates_nothing() {
 }
 
 /// The rapier engine is not allocation-free yet (issue 44, item 4: rapier's pipeline builds its
-/// islands, contact graph, constraint buffers and each substep's mass-matrix factorisation
-/// afresh): the per-step counts, median over a replayed stretch, must not grow past twice what
-/// was measured (2026-12-24, vendor patches 0001-0003, each robot's own substeps), so that a change
-/// adding allocations to the hot path fails here. Printed with `-- --nocapture`.
+/// islands, contact graph and constraint buffers afresh): the per-step counts, median over a
+/// replayed stretch, must not grow past twice what was measured (2026-12-24, vendor patches
+/// 0001-0005, each robot's own substeps; the tree mass matrix of patch 0005 took Humanoid-v4
+/// from 197 to 37, Ant-v4 from 133 to 53, Hopper-v4 from 60 to 28), so that a change adding
+/// allocations to the hot path fails here. Printed with `-- --nocapture`.
 #[test]
 fn a_step_on_the_rapier_engine_allocates_no_more_than_measured() {
     const MEASURED: [(&str, usize); 7] = [
-        ("InvertedPendulum-v4", 40),
-        ("Hopper-v4", 59),
-        ("Walker2d-v4", 44),
-        ("HalfCheetah-v4", 65),
-        ("Swimmer-v4", 52),
-        ("Ant-v4", 140),
-        ("Humanoid-v4", 196),
+        ("InvertedPendulum-v4", 8),
+        ("Hopper-v4", 28),
+        ("Walker2d-v4", 28),
+        ("HalfCheetah-v4", 54),
+        ("Swimmer-v4", 20),
+        ("Ant-v4", 53),
+        ("Humanoid-v4", 37),
     ];
     let rapier = serde_json::json!({"physics": "rapier"}).as_object().unwrap().clone();
     for (id, measured) in MEASURED {

@@ -6,8 +6,8 @@ use crate::data::Data;
 use crate::derived::{self, Derived};
 use crate::model::Model;
 use crate::rapier::{
-    default_iterations, default_positions, default_substeps, Constraints, Contacts, Coriolis, Limits, Positions,
-    RapierEngine,
+    default_iterations, default_positions, default_substeps, Constraints, Contacts, Coriolis, Limits, MassMatrix,
+    Positions, RapierEngine,
 };
 use crate::SimError;
 
@@ -35,6 +35,8 @@ pub struct EngineOptions {
     /// [`crate::rapier::default_iterations`]).
     pub rapier_iterations: Option<usize>,
     pub rapier_coriolis: Coriolis,
+    /// How rapier's mass matrix is assembled and factored.
+    pub rapier_mass_matrix: MassMatrix,
     pub rapier_positions: Option<Positions>,
     /// Where rapier's constraint forces come from ([`Constraints::Mujoco`]: a diagnostic).
     pub rapier_constraints: Constraints,
@@ -122,6 +124,7 @@ fn rapier_world(model: &Model, options: &EngineOptions) -> Result<RapierEngine, 
     let mut world = RapierEngine::new(model, n)?;
     world.set_iterations(options.rapier_iterations.unwrap_or_else(|| default_iterations(model)));
     world.set_coriolis(options.rapier_coriolis);
+    world.set_mass_matrix(options.rapier_mass_matrix);
     world.set_positions(options.rapier_positions.unwrap_or_else(|| default_positions(model)));
     world.set_limits(model, options.rapier_limits);
     world.set_contacts(model, options.rapier_contacts);

@@ -81,6 +81,23 @@ pub enum Coriolis {
 
 named_choices!(Coriolis, "Coriolis integration", { Explicit => "explicit", Implicit => "implicit" });
 
+/// How the multibody's mass matrix is assembled and factored each substep: by the
+/// composite-rigid-body recursion and a tree-sparse `Lᵀ D L` factorisation (vendor patch 0005,
+/// `Multibody::set_tree_mass_matrix`), as the MuJoCo engine does, or by rapier's own dense
+/// `Σ Jᵀ M J` quadforms and LU. The two are the same matrix to round-off; the tree path does
+/// work of the order of dofs times tree depth per substep and allocates nothing. It needs
+/// explicit velocity-product forces ([`Coriolis::Explicit`]); with `Implicit` the dense path runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MassMatrix {
+    /// Composite inertias along the tree, factored along the tree.
+    #[default]
+    Tree,
+    /// rapier's own: the dense quadform assembly and a dense LU.
+    Dense,
+}
+
+named_choices!(MassMatrix, "mass matrix", { Tree => "tree", Dense => "dense" });
+
 /// How each substep moves the generalized coordinates: with the substep's end velocities
 /// (rapier's own, semi-implicit Euler, which is MuJoCo's Euler step) or with the mean of its
 /// start and end velocities (vendor patch 0002, `Multibody::set_trapezoid_positions`): second
@@ -173,6 +190,13 @@ impl RapierEngine {
     pub fn set_coriolis(&mut self, coriolis: Coriolis) {
         if let Some(mb) = self.robot.multibody.and_then(|i| self.robot.multibodies.get_multibody_mut(i)) {
             mb.set_explicit_coriolis(coriolis == Coriolis::Explicit);
+        }
+    }
+
+    /// Assemble and factor the robot's mass matrix as `mass_matrix` says (every multibody).
+    pub fn set_mass_matrix(&mut self, mass_matrix: MassMatrix) {
+        if let Some(mb) = self.robot.multibody.and_then(|i| self.robot.multibodies.get_multibody_mut(i)) {
+            mb.set_tree_mass_matrix(mass_matrix == MassMatrix::Tree);
         }
     }
 

@@ -166,6 +166,70 @@ mod tests {
         assert!(dv > 1e-6, "rapier's own step is not MuJoCo's Euler step: qvel {dv:e}");
     }
 
+    /// The multibody's mass matrix (armature included) is the MuJoCo engine's `qM` on the robots
+    /// whose rapier coordinates are MuJoCo's (slide and hinge dofs: HalfCheetah, Hopper,
+    /// Walker2d, Swimmer, InvertedPendulum), at a bent state: `M⁻¹` column by column through the
+    /// multibody's solve, with the tree assembly and factor (vendor patch 0005) and with rapier's
+    /// dense one. The two agree to round-off (measured 1.3e-16 to 4.5e-15 relative to the largest
+    /// entry); against the inverse of MuJoCo's matrix they are 1e-10 off (measured 1.5e-15 on
+    /// InvertedPendulum, 8.7e-11 to 1.8e-10 on the others, whose extra joints on one MuJoCo body
+    /// hang on links of `FRAME_LINK_MASS`, 1e-9 kg). Issue 44, item 5.
+    #[test]
+    fn mass_matrix_is_the_mujoco_engines() {
+        use super::super::MassMatrix;
+        for name in ["half_cheetah", "hopper", "walker2d", "swimmer", "inverted_pendulum"] {
+            let m = robot(name);
+            let (nv, mut qpos) = (m.nv, m.qpos0.clone());
+            for j in &m.joints {
+                let (mid, half) = if j.limited {
+                    (0.5 * (j.range[0] + j.range[1]), 0.3 * (j.range[1] - j.range[0]))
+                } else {
+                    (0.0, 0.4)
+                };
+                qpos[j.qpos_adr] = mid + half * (1.0 + j.qpos_adr as f64).sin();
+            }
+            let mut d = crate::Data::new(&m);
+            crate::mujoco::set_state(&m, &mut d, &qpos, &vec![0.0; nv]).expect("state");
+            let mut l = d.qm.clone();
+            assert!(crate::mujoco::dynamics::cholesky(&mut l, nv), "{name}: qM positive definite");
+            let mujoco_inv: Vec<Vec<f64>> = (0..nv)
+                .map(|c| {
+                    let mut e = vec![0.0; nv];
+                    e[c] = 1.0;
+                    crate::mujoco::dynamics::cholesky_solve(&l, nv, &mut e);
+                    e
+                })
+                .collect();
+            let scale = mujoco_inv.iter().flatten().fold(0.0f64, |a, x| a.max(x.abs()));
+            let inverse = |mass_matrix: MassMatrix| -> Vec<Vec<f64>> {
+                let mut r = engine(&m);
+                r.set_mass_matrix(mass_matrix);
+                r.set_state(&m, &qpos, &vec![0.0; nv]);
+                let dof = r.robot.dof.clone();
+                let robot = &mut r.robot;
+                let mb = robot.multibodies.get_multibody_mut(robot.multibody.expect("multibody")).expect("multibody");
+                // Kinematics and the mass matrix at dt = 0 (no damping or spring terms).
+                mb.dof_inverse_inertia(&robot.bodies);
+                (0..nv)
+                    .map(|c| {
+                        let mut e = nalgebra::DVector::<f64>::zeros(mb.ndofs());
+                        e[dof[c]] = 1.0;
+                        mb.solve_augmented_mass(&mut e);
+                        (0..nv).map(|r| e[dof[r]]).collect()
+                    })
+                    .collect()
+            };
+            let distance = |a: &[Vec<f64>], b: &[Vec<f64>]| {
+                a.iter().flatten().zip(b.iter().flatten()).fold(0.0f64, |w, (x, y)| w.max((x - y).abs())) / scale
+            };
+            let (tree, dense) = (inverse(MassMatrix::Tree), inverse(MassMatrix::Dense));
+            let (apart, off) = (distance(&tree, &dense), distance(&tree, &mujoco_inv));
+            eprintln!("{name}: M⁻¹ tree vs dense {apart:.1e}, tree vs the MuJoCo engine's {off:.1e} (relative)");
+            assert!(apart < 5e-13, "{name}: tree and dense M⁻¹ {apart:e} apart");
+            assert!(off < 1e-8, "{name}: M⁻¹ {off:e} from the MuJoCo engine's");
+        }
+    }
+
     /// A violated joint limit pushes the joint out with real velocity, as MuJoCo's reference
     /// acceleration -B v - K r does (K r / B = 26 r /s for solref (0.02, 1)), not with a
     /// position-only correction: Ant in the air from rest with every ankle at 0, 0.52 rad below
