@@ -137,22 +137,23 @@ fn a_step_on_the_mujoco_engine_allocates_nothing() {
     }
 }
 
-/// The rapier engine is not allocation-free yet (issue 44, item 4: rapier's pipeline builds its
-/// islands, contact graph and constraint buffers afresh): the per-step counts, median over a
-/// replayed stretch, must not grow past twice what was measured (2026-12-24, vendor patches
-/// 0001-0005, each robot's own substeps; the tree mass matrix of patch 0005 took Humanoid-v4
-/// from 197 to 37, Ant-v4 from 133 to 53, Hopper-v4 from 60 to 28), so that a change adding
-/// allocations to the hot path fails here. Printed with `-- --nocapture`.
+/// The rapier engine is not allocation-free yet (issue 44, item 4: parry rebuilds a contact
+/// manifold as its contacts come and go, and the new manifold grows its solver-contact list
+/// again): the per-step counts, median over a replayed stretch, must not grow past twice what
+/// was measured (2026-12-24, vendor patches 0001-0006, each robot's own substeps; the tree mass
+/// matrix of patch 0005 and the reused buffers of 0006 took Humanoid-v4 from 197 to 2, Ant-v4
+/// from 133 to 5, Hopper-v4 from 60 to 4, and the robots without contacts in the stretch to 0),
+/// so that a change adding allocations to the hot path fails here. Printed with `-- --nocapture`.
 #[test]
 fn a_step_on_the_rapier_engine_allocates_no_more_than_measured() {
     const MEASURED: [(&str, usize); 7] = [
-        ("InvertedPendulum-v4", 8),
-        ("Hopper-v4", 28),
-        ("Walker2d-v4", 28),
-        ("HalfCheetah-v4", 54),
-        ("Swimmer-v4", 20),
-        ("Ant-v4", 53),
-        ("Humanoid-v4", 37),
+        ("InvertedPendulum-v4", 0),
+        ("Hopper-v4", 4),
+        ("Walker2d-v4", 4),
+        ("HalfCheetah-v4", 5),
+        ("Swimmer-v4", 0),
+        ("Ant-v4", 5),
+        ("Humanoid-v4", 2),
     ];
     let rapier = serde_json::json!({"physics": "rapier"}).as_object().unwrap().clone();
     for (id, measured) in MEASURED {

@@ -307,6 +307,10 @@ impl RapierEngine {
             dt: model.opt.timestep,
             num_solver_iterations: substeps,
             num_internal_stabilization_iterations: 0,
+            // No continuous collision detection: MuJoCo has none, and rapier's would run every
+            // timestep (it counts each dynamic body without colliders, as the frame-only links
+            // are, as moving fast) and allocate its sweep buffers each time.
+            max_ccd_substeps: 0,
             ..Default::default()
         };
         if let Some(s) = contact_softness(model) {
