@@ -215,6 +215,7 @@ fn hostile_kwargs() -> impl Strategy<Value = serde_json::Map<String, serde_json:
         "rapier_iterations",
         "rapier_coriolis",
         "rapier_mass_matrix",
+        "rapier_damping",
         "rapier_positions",
         "rapier_constraints",
         "rapier_limits",

@@ -33,7 +33,8 @@ fn report(id: &str, extra: serde_json::Value) -> Fidelity {
 /// per substep and position integration, chosen on the replay grids, docs/measurements.md
 /// 2026-12-24), rapier's soft constraints without their stabilization pass, the
 /// velocity-product forces explicit, MuJoCo's joint-limit rows and MuJoCo's contact rows (vendor
-/// patches 0001-0004; 2026-12-24, AMD EPYC Zen 3): next_qpos max-error median and p95 over all
+/// patches 0001-0004), the mass matrix along the tree and, on MuJoCo's Euler, the damping after
+/// the constraints (0005, 0007; 2026-12-24, AMD EPYC Zen 3): next_qpos max-error median and p95 over all
 /// lines, the median over constraint-free lines, and next_qvel RMS/std. Issue 44's targets: median
 /// <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-5 (HalfCheetah 1e-9), RMS/std <= 0.05.
 const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
@@ -43,9 +44,11 @@ const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
     ("Hopper-v4", 2.19e-06, 9.06e-05, 9.73e-07, 0.00438),
     // 2 substeps, 10 sweeps, trapezoid (rapier's contacts: 8.2e-4, 1.5e-2, 7.3e-5, 0.062).
     ("Walker2d-v4", 3.33e-04, 4.56e-03, 7.26e-05, 0.0161),
-    // 1 substep, 10 sweeps, Euler positions: constraint-free, MuJoCo's Euler to round-off (3.4e-3
-    // with rapier's semi-implicit Coriolis); rapier's contacts: 6.4e-3, 4.9e-2, 0.135.
-    ("HalfCheetah-v4", 4.63e-04, 2.46e-02, 2.42e-11, 0.0377),
+    // 1 substep, 30 sweeps, Euler positions, the damping after the constraints (patch 0007;
+    // with it inside them, 10 sweeps: 4.6e-4, 2.5e-2, 2.4e-11, 0.038): constraint-free, MuJoCo's
+    // Euler to round-off (3.4e-3 with rapier's semi-implicit Coriolis); rapier's contacts:
+    // 6.4e-3, 4.9e-2, 0.135.
+    ("HalfCheetah-v4", 1.06e-10, 2.66e-04, 2.42e-11, 0.000998),
     // 4 substeps, trapezoid; fluid forces from MuJoCo's model, held over the timestep.
     ("Swimmer-v4", 1.96e-04, 1.36e-03, 1.89e-04, 0.013),
     // Free roots: rapier's free root at the torso's centre of mass. Ant: 8 substeps, 1 sweep,
@@ -193,6 +196,25 @@ fn mujocos_limit_rows_beat_rapiers_soft_rows() {
     }
 }
 
+/// On MuJoCo's Euler (HalfCheetah), the damping after the constraints (vendor patch 0007, the
+/// default there) against rapier's damping inside them, at the robot's 30 sweeps: the
+/// constraints then meet the step MuJoCo's do and the error falls by orders of magnitude
+/// (measured 2026-12-24: v4 median 4.5e-4 -> 1.1e-10, p95 2.4e-2 -> 2.7e-4, qvel RMS/std 0.036 ->
+/// 0.0010; v5 4.6e-4 -> 6.9e-11, 1.9e-2 -> 1.6e-4, 0.036 -> 0.0017).
+#[test]
+fn damping_after_the_constraints_is_mujocos_euler() {
+    for id in ["HalfCheetah-v4", "HalfCheetah-v5"] {
+        let after = report(id, json!({}));
+        let inside = report(id, json!({"rapier_damping": "implicit"}));
+        assert!(
+            after.qpos_err_median < inside.qpos_err_median / 1000.0
+                && after.qpos_err_p95 < inside.qpos_err_p95 / 20.0
+                && after.qvel_norm_rms < inside.qvel_norm_rms / 10.0,
+            "{id}: {after:?} against {inside:?}"
+        );
+    }
+}
+
 /// MuJoCo's contact rows (vendor patch 0004, the default) against rapier's contact constraints
 /// (`"rapier_contacts": "soft"`, one sweep per substep as before), everything else the default:
 /// on every robot with contacts the median, p95 and qvel RMS/std all fall (Hopper-v4 1.2e-4 ->
@@ -231,6 +253,10 @@ fn bad_physics_choices_are_errors() {
     assert!(e.contains("'rapier_mass_matrix'") && e.contains("rapier"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_mass_matrix": "sparse"}));
     assert!(e.contains("'rapier_mass_matrix'") && e.contains("tree, dense"), "{e}");
+    let e = err("Hopper-v4", json!({"rapier_damping": "implicit"}));
+    assert!(e.contains("'rapier_damping'") && e.contains("rapier"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_damping": "explicit"}));
+    assert!(e.contains("'rapier_damping'") && e.contains("implicit, after-constraints"), "{e}");
     let e = err("Hopper-v4", json!({"rapier_positions": "trapezoid"}));
     assert!(e.contains("'rapier_positions'") && e.contains("rapier"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_positions": "rk4"}));

@@ -131,7 +131,8 @@ impl<'a> Kwargs<'a> {
     /// solver's Gauss-Seidel sweeps per substep; default the model's, `sim::rapier::default_iterations`), `rapier_coriolis`
     /// ("explicit", the default, or "implicit", rapier's own: `sim::rapier::Coriolis`),
     /// `rapier_mass_matrix` ("tree", the default, or "dense", rapier's own:
-    /// `sim::rapier::MassMatrix`) and
+    /// `sim::rapier::MassMatrix`), `rapier_damping` ("implicit", rapier's own, or
+    /// "after-constraints"; default by the model's integrator, `sim::rapier::default_damping`) and
     /// `rapier_positions` ("euler" or "trapezoid"; default by the model's integrator,
     /// `sim::rapier::default_positions`) and `rapier_constraints` ("rapier", the default, or
     /// "mujoco": the MuJoCo engine's constraint forces, a diagnostic, `sim::rapier::Constraints`)
@@ -146,6 +147,7 @@ impl<'a> Kwargs<'a> {
         let rapier_iterations = self.rapier_count("rapier_iterations", physics)?;
         let rapier_coriolis = self.rapier_option("rapier_coriolis", physics)?.unwrap_or_default();
         let rapier_mass_matrix = self.rapier_option("rapier_mass_matrix", physics)?.unwrap_or_default();
+        let rapier_damping = self.rapier_option("rapier_damping", physics)?;
         let rapier_positions = self.rapier_option("rapier_positions", physics)?;
         let rapier_constraints = self.rapier_option("rapier_constraints", physics)?.unwrap_or_default();
         let rapier_limits = self.rapier_option("rapier_limits", physics)?.unwrap_or_default();
@@ -156,6 +158,7 @@ impl<'a> Kwargs<'a> {
             rapier_iterations,
             rapier_coriolis,
             rapier_mass_matrix,
+            rapier_damping,
             rapier_positions,
             rapier_constraints,
             rapier_limits,

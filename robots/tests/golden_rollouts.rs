@@ -36,7 +36,10 @@
 //! order. With patch 0005 the rapier engine assembles and factors the mass matrix along the tree
 //! by default (the same matrix to round-off, summed in another order): the defaults' rapier
 //! hashes were generated then, and two cases with `"rapier_mass_matrix": "dense"` keep the
-//! earlier defaults' hashes (the dense path is unchanged bit for bit).
+//! earlier defaults' hashes (the dense path is unchanged bit for bit). With patch 0007 the
+//! damping of MuJoCo's Euler models acts after the constraints and HalfCheetah sweeps 30 times
+//! per substep: its defaults' rapier hashes were generated then, and a case with
+//! `"rapier_damping": "implicit", "rapier_iterations": 10` keeps the earlier default's.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -248,14 +251,19 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0x4c344c2cd76ef5f2),
     ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0x0f500256a09dcbc4),
     ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0xde4e0b6f5079f666),
-    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x67f5dfddb0f9b87e),
-    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0xcb06676b17568a10),
+    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0xd1b2cd2cc69270d7),
+    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0x8faec41e791fd5dd),
     ("Ant-v4", r#"{"physics": "rapier"}"#, 0xcdfd691cad602e2c),
     ("Ant-v5", r#"{"physics": "rapier"}"#, 0xeb0ec7266ff9deef),
     ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0xfd7e5fdd0387d1e3),
     ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x720c99e7df1c38e6),
     ("Hopper-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#, 0xbb0114bbcdd80db5),
     ("Humanoid-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#, 0x109ae8e3aed2f988),
+    (
+        "HalfCheetah-v4",
+        r#"{"physics": "rapier", "rapier_damping": "implicit", "rapier_iterations": 10}"#,
+        0x67f5dfddb0f9b87e,
+    ),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0xc32fc389a33ea7cd),
     ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x729e176a4744734d),
     ("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#, 0xd35e3554e489e6fa),
@@ -325,6 +333,7 @@ fn cases() -> Vec<(&'static str, &'static str)> {
     c.extend(robots::ENV_IDS.iter().map(|&id| (id, r#"{"physics": "rapier"}"#)));
     c.push(("Hopper-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#));
     c.push(("Humanoid-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#));
+    c.push(("HalfCheetah-v4", r#"{"physics": "rapier", "rapier_damping": "implicit", "rapier_iterations": 10}"#));
     c.push(("Ant-v4", r#"{"use_contact_forces": true}"#));
     c.push(("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#));
     c.push(("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#));

@@ -6,8 +6,8 @@ use crate::data::Data;
 use crate::derived::{self, Derived};
 use crate::model::Model;
 use crate::rapier::{
-    default_iterations, default_positions, default_substeps, Constraints, Contacts, Coriolis, Limits, MassMatrix,
-    Positions, RapierEngine,
+    default_damping, default_iterations, default_positions, default_substeps, Constraints, Contacts, Coriolis, Damping,
+    Limits, MassMatrix, Positions, RapierEngine,
 };
 use crate::SimError;
 
@@ -37,6 +37,8 @@ pub struct EngineOptions {
     pub rapier_coriolis: Coriolis,
     /// How rapier's mass matrix is assembled and factored.
     pub rapier_mass_matrix: MassMatrix,
+    /// Where rapier's joint damping acts (`None`: [`default_damping`]).
+    pub rapier_damping: Option<Damping>,
     pub rapier_positions: Option<Positions>,
     /// Where rapier's constraint forces come from ([`Constraints::Mujoco`]: a diagnostic).
     pub rapier_constraints: Constraints,
@@ -125,6 +127,7 @@ fn rapier_world(model: &Model, options: &EngineOptions) -> Result<RapierEngine, 
     world.set_iterations(options.rapier_iterations.unwrap_or_else(|| default_iterations(model)));
     world.set_coriolis(options.rapier_coriolis);
     world.set_mass_matrix(options.rapier_mass_matrix);
+    world.set_damping(options.rapier_damping.unwrap_or_else(|| default_damping(model)));
     world.set_positions(options.rapier_positions.unwrap_or_else(|| default_positions(model)));
     world.set_limits(model, options.rapier_limits);
     world.set_contacts(model, options.rapier_contacts);

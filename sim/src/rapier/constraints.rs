@@ -267,4 +267,41 @@ mod contact_tests {
         let (dq, dv) = converged;
         assert!(dq < 1e-10 && dv < 1e-8, "qpos {dq:e}, qvel {dv:e} from the MuJoCo engine");
     }
+
+    /// With the model's joint damping (HalfCheetah's is up to 6 N m s/rad on 0.1 armature):
+    /// MuJoCo's Euler solves the constraint forces with the mass matrix and damps the
+    /// constrained step implicitly afterwards. With the damping after the constraints (vendor
+    /// patch 0007, the default for Euler models) one rapier substep with a limit past its
+    /// range and a foot in the floor is the MuJoCo engine's Euler step once the sweeps converge
+    /// (measured 5.5e-5 / 1.2e-10 / 7.5e-12 in qpos after 10 / 100 / 1000 sweeps, 7.5e-10 in
+    /// qvel at 1000: the undamped model's round-off at these speeds); with rapier's own damping
+    /// inside the constraints it is 3.4e-3 off however many sweeps.
+    #[test]
+    fn damping_after_constraints_gives_mujocos_euler_step() {
+        use super::super::Damping;
+        let m = robot("half_cheetah");
+        assert!(m.dof_damping.iter().any(|&d| d > 1.0), "HalfCheetah's joints are damped");
+        let mut qpos = m.qpos0.clone();
+        qpos[1] -= 0.15;
+        let past = m.joints.iter().find(|j| j.limited).expect("a limited joint");
+        qpos[past.qpos_adr] = past.range[1] + 0.03;
+        let mut qvel: Vec<f64> = (0..m.nv).map(|k| 0.3 * (1.7 * k as f64).cos()).collect();
+        qvel[past.dof_adr] = 0.5;
+        let ctrl: Vec<f64> = (0..m.nu()).map(|k| 0.8 * (2.3 * k as f64).sin()).collect();
+        let d = mujoco_step(&m, &qpos, &qvel, &ctrl);
+        let limits = (0..d.efc.n).filter(|&i| d.efc.kind[i] == crate::data::RowKind::Limit).count();
+        assert!(!d.contacts.is_empty() && limits > 0, "{} contacts, {limits} limit rows", d.contacts.len());
+        let error = |damping: Damping| -> (f64, f64) {
+            let mut r = super::super::RapierEngine::new(&m, 1).expect("rapier engine");
+            r.set_damping(damping);
+            r.set_iterations(1000);
+            step_error(&mut r, &m, (&qpos, &qvel), &ctrl, &d)
+        };
+        let (dq, dv) = error(Damping::AfterConstraints);
+        eprintln!("damping after the constraints: qpos {dq:.2e}, qvel {dv:.2e} from the MuJoCo engine");
+        assert!(dq < 1e-10 && dv < 1e-8, "qpos {dq:e}, qvel {dv:e} from the MuJoCo engine");
+        let (dq, dv) = error(Damping::Implicit);
+        eprintln!("rapier's damping inside the constraints: qpos {dq:.2e}, qvel {dv:.2e}");
+        assert!(dv > 1e-4, "rapier's own damping is not MuJoCo's Euler: qvel {dv:e}");
+    }
 }

@@ -98,6 +98,33 @@ pub enum MassMatrix {
 
 named_choices!(MassMatrix, "mass matrix", { Tree => "tree", Dense => "dense" });
 
+/// Where the joint damping acts in a substep: inside the constraints (rapier's own: the free
+/// accelerations and every constraint response with the mass matrix plus `dt` damping), or
+/// after them (vendor patch 0007, `Multibody::set_damping_after_constraints`: the constraints
+/// meet the undamped step and its whole velocity change is then damped implicitly), which is
+/// MuJoCo's Euler integrator with its implicit damping. `None` in [`crate::EngineOptions`]
+/// takes [`default_damping`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Damping {
+    /// `dt` damping in the matrix every solve uses.
+    Implicit,
+    /// The constrained step undamped, then `v_end = v_start + (M + dt d)⁻¹ M Δv`.
+    AfterConstraints,
+}
+
+named_choices!(Damping, "damping", { Implicit => "implicit", AfterConstraints => "after-constraints" });
+
+/// The damping that goes with the model's integrator: after the constraints for MuJoCo's Euler
+/// (its implicit damping), rapier's own for RK4 (MuJoCo's RK4 takes damping explicitly, and at
+/// the RK4 tasks' substeps explicit and implicit damping replay alike: docs/measurements.md,
+/// 2026-12-24, sixth session).
+pub fn default_damping(model: &Model) -> Damping {
+    match model.opt.integrator {
+        crate::model::Integrator::Euler => Damping::AfterConstraints,
+        crate::model::Integrator::Rk4 => Damping::Implicit,
+    }
+}
+
 /// How each substep moves the generalized coordinates: with the substep's end velocities
 /// (rapier's own, semi-implicit Euler, which is MuJoCo's Euler step) or with the mean of its
 /// start and end velocities (vendor patch 0002, `Multibody::set_trapezoid_positions`): second
@@ -197,6 +224,13 @@ impl RapierEngine {
     pub fn set_mass_matrix(&mut self, mass_matrix: MassMatrix) {
         if let Some(mb) = self.robot.multibody.and_then(|i| self.robot.multibodies.get_multibody_mut(i)) {
             mb.set_tree_mass_matrix(mass_matrix == MassMatrix::Tree);
+        }
+    }
+
+    /// Apply the robot's joint damping as `damping` says (every multibody).
+    pub fn set_damping(&mut self, damping: Damping) {
+        if let Some(mb) = self.robot.multibody.and_then(|i| self.robot.multibodies.get_multibody_mut(i)) {
+            mb.set_damping_after_constraints(damping == Damping::AfterConstraints);
         }
     }
 
@@ -336,7 +370,9 @@ impl RapierEngine {
             mujoco_constraints: false,
         };
         engine.set_coriolis(Coriolis::default());
+        engine.set_mass_matrix(MassMatrix::default());
         engine.set_positions(default_positions(model));
+        engine.set_damping(default_damping(model));
         engine.set_limits(model, Limits::default());
         engine.set_contacts(model, Contacts::default());
         engine.set_iterations(default_iterations(model));
