@@ -5,7 +5,7 @@
 //! are 2x what was measured (`MEASURED`, its date and machine there), so that a change that moves the
 //! engine further from MuJoCo fails.
 
-use robots::trace::{fidelity, replay_onestep, Fidelity, Trace};
+use robots::trace::{fidelity, replay_onestep, replay_rollout, Fidelity, Trace};
 use serde_json::json;
 
 fn kwargs(v: serde_json::Value) -> serde_json::Map<String, serde_json::Value> {
@@ -44,11 +44,11 @@ const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
     ("Hopper-v4", 2.19e-06, 9.06e-05, 9.73e-07, 0.00438),
     // 2 substeps, 10 sweeps, trapezoid (rapier's contacts: 8.2e-4, 1.5e-2, 7.3e-5, 0.062).
     ("Walker2d-v4", 3.33e-04, 4.56e-03, 7.26e-05, 0.0161),
-    // 1 substep, 30 sweeps, Euler positions, the damping after the constraints (patch 0007;
+    // 1 substep, 100 sweeps, Euler positions, the damping after the constraints (patch 0007;
     // with it inside them, 10 sweeps: 4.6e-4, 2.5e-2, 2.4e-11, 0.038): constraint-free, MuJoCo's
     // Euler to round-off (3.4e-3 with rapier's semi-implicit Coriolis); rapier's contacts:
     // 6.4e-3, 4.9e-2, 0.135.
-    ("HalfCheetah-v4", 1.06e-10, 2.66e-04, 2.42e-11, 0.000998),
+    ("HalfCheetah-v4", 1.50e-11, 1.01e-07, 2.42e-11, 1.01e-05),
     // 4 substeps, trapezoid; fluid forces from MuJoCo's model, held over the timestep.
     ("Swimmer-v4", 1.96e-04, 1.36e-03, 1.89e-04, 0.013),
     // Free roots: rapier's free root at the torso's centre of mass. Ant: 8 substeps, 1 sweep,
@@ -57,6 +57,43 @@ const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
     ("Ant-v4", 3.51e-03, 1.64e-02, 6.99e-05, 0.095),
     ("Humanoid-v4", 5.23e-04, 2.06e-03, 4.32e-04, 0.0217),
 ];
+
+/// Open loop on rapier, as `rl replay --mode rollout --report` measures it: each trace episode
+/// replayed from its first state with the trace's actions, the largest |error| of qpos[0..3]
+/// (the root's x, z and angle) at the 25th step over the episodes.
+fn open_loop_25(id: &str) -> f64 {
+    let path = format!("{}/tests/data/{id}.trace.jsonl.gz", env!("CARGO_MANIFEST_DIR"));
+    let (trace, _) = Trace::read(&path).unwrap();
+    let mut k = trace.header.kwargs.clone();
+    k.insert("physics".into(), "rapier".into());
+    let mut env = robots::make(id, &k).unwrap();
+    let rolled = replay_rollout(&trace, env.as_mut()).unwrap();
+    let (mut worst, mut step, mut episode) = (0.0f64, 0, None);
+    for (line, ours) in trace.lines.iter().zip(&rolled) {
+        if episode != Some(line.episode) {
+            (episode, step) = (Some(line.episode), 0);
+        }
+        step += 1;
+        if step == 25 {
+            worst = (0..3).map(|i| (line.next_qpos[i] - ours.next_qpos[i]).abs()).fold(worst, f64::max);
+        }
+    }
+    eprintln!("{id} on rapier: open loop, qpos[0..3] at step 25, max |error| {worst:.2e}");
+    worst
+}
+
+/// Issue 44's open-loop target, within 1e-2 at 25 steps, on the robots that meet it (measured
+/// 2026-12-24: Hopper-v4 3.4e-3, Swimmer-v4 6.7e-3, HalfCheetah-v4 2.4e-3 at its 100 sweeps,
+/// 2.6e-2 at 30; Walker2d-v4, printed, misses at 6.1e-2). Bounds at the target: the motion is
+/// chaotic beyond (HalfCheetah 0.3 at 50 steps).
+#[test]
+fn open_loop_stays_near_mujoco_for_25_steps() {
+    for id in ["Hopper-v4", "Swimmer-v4", "HalfCheetah-v4"] {
+        let e = open_loop_25(id);
+        assert!(e < 1e-2, "{id}: open loop {e:e} from MuJoCo at step 25");
+    }
+    open_loop_25("Walker2d-v4");
+}
 
 /// Each id within 2x its measured figures (the errors are deterministic; 2x leaves room for a
 /// platform's last bits, not for a change that moves the engine away from MuJoCo).
@@ -197,19 +234,19 @@ fn mujocos_limit_rows_beat_rapiers_soft_rows() {
 }
 
 /// On MuJoCo's Euler (HalfCheetah), the damping after the constraints (vendor patch 0007, the
-/// default there) against rapier's damping inside them, at the robot's 30 sweeps: the
+/// default there) against rapier's damping inside them, at the robot's 100 sweeps: the
 /// constraints then meet the step MuJoCo's do and the error falls by orders of magnitude
-/// (measured 2026-12-24: v4 median 4.5e-4 -> 1.1e-10, p95 2.4e-2 -> 2.7e-4, qvel RMS/std 0.036 ->
-/// 0.0010; v5 4.6e-4 -> 6.9e-11, 1.9e-2 -> 1.6e-4, 0.036 -> 0.0017).
+/// (measured 2026-12-24: v4 median 4.5e-4 -> 1.5e-11, p95 2.4e-2 -> 1.0e-7, qvel RMS/std 0.036 ->
+/// 1.0e-5; v5 4.6e-4 -> 1.2e-11, 1.9e-2 -> 5.6e-8, 0.036 -> 2.3e-5).
 #[test]
 fn damping_after_the_constraints_is_mujocos_euler() {
     for id in ["HalfCheetah-v4", "HalfCheetah-v5"] {
         let after = report(id, json!({}));
         let inside = report(id, json!({"rapier_damping": "implicit"}));
         assert!(
-            after.qpos_err_median < inside.qpos_err_median / 1000.0
-                && after.qpos_err_p95 < inside.qpos_err_p95 / 20.0
-                && after.qvel_norm_rms < inside.qvel_norm_rms / 10.0,
+            after.qpos_err_median < inside.qpos_err_median / 1e6
+                && after.qpos_err_p95 < inside.qpos_err_p95 / 1e4
+                && after.qvel_norm_rms < inside.qvel_norm_rms / 1e3,
             "{id}: {after:?} against {inside:?}"
         );
     }

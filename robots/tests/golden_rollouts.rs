@@ -37,7 +37,7 @@
 //! by default (the same matrix to round-off, summed in another order): the defaults' rapier
 //! hashes were generated then, and two cases with `"rapier_mass_matrix": "dense"` keep the
 //! earlier defaults' hashes (the dense path is unchanged bit for bit). With patch 0007 the
-//! damping of MuJoCo's Euler models acts after the constraints and HalfCheetah sweeps 30 times
+//! damping of MuJoCo's Euler models acts after the constraints and HalfCheetah sweeps 100 times
 //! per substep: its defaults' rapier hashes were generated then, and a case with
 //! `"rapier_damping": "implicit", "rapier_iterations": 10` keeps the earlier default's.
 
@@ -251,8 +251,8 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0x4c344c2cd76ef5f2),
     ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0x0f500256a09dcbc4),
     ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0xde4e0b6f5079f666),
-    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0xd1b2cd2cc69270d7),
-    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0x8faec41e791fd5dd),
+    ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x16b3d5ea600449ff),
+    ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0x212ee349c4df7c65),
     ("Ant-v4", r#"{"physics": "rapier"}"#, 0xcdfd691cad602e2c),
     ("Ant-v5", r#"{"physics": "rapier"}"#, 0xeb0ec7266ff9deef),
     ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0xfd7e5fdd0387d1e3),
