@@ -4,6 +4,7 @@ autoreset as Gymnasium 1.x gives it (a step that only resets is not stored).
 
     pip install ./python torch
     python python/examples/cleanrl_td3.py --steps 100000 --seed 1
+    python python/examples/cleanrl_td3.py --steps 100000 --seed 1 --reference   # Gymnasium's own env
 """
 
 import argparse
@@ -24,6 +25,7 @@ def mlp(i, o, out=nn.Identity):
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--env-id", default="Hopper-v4")
+    p.add_argument("--reference", action="store_true", help="Gymnasium's own env of the id (needs mujoco)")
     p.add_argument("--steps", type=int, default=100_000)
     p.add_argument("--num-envs", type=int, default=1)
     p.add_argument("--seed", type=int, default=1)
@@ -38,7 +40,8 @@ def main():
     args = p.parse_args()
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
-    envs = gym.make_vec(f"locomotion/{args.env_id}", num_envs=args.num_envs)
+    env_id = args.env_id if args.reference else f"locomotion/{args.env_id}"
+    envs = gym.make_vec(env_id, num_envs=args.num_envs, vectorization_mode="sync" if args.reference else None)
     od, ad = envs.single_observation_space.shape[0], envs.single_action_space.shape[0]
     high = torch.tensor(envs.single_action_space.high)
     actor, critic1, critic2 = mlp(od, ad, nn.Tanh), mlp(od + ad, 1), mlp(od + ad, 1)
