@@ -143,7 +143,8 @@ mod tests {
     /// the constraint forces of the step's start over the step) pressed into the floor takes the
     /// MuJoCo engine's timestep to round-off: its one rapier substep with explicit
     /// velocity-product forces is that Euler step (measured 1.5e-12 in qpos, 1.5e-10 in qvel
-    /// beside contact forces of 1.2e3). With rapier's own contacts it is far off.
+    /// beside contact forces of 1.2e3). With rapier's own contact constraints it is far off (the
+    /// engine's default, MuJoCo's rows inside rapier, is 2.3e-6 away since patch 0007).
     #[test]
     fn mujoco_constraint_forces_give_mujocos_euler_step() {
         let m = robot("half_cheetah");
@@ -154,8 +155,9 @@ mod tests {
         let d = mujoco_step(&m, &qpos, &qvel, &ctrl);
         let pushed = d.qfrc_constraint.iter().map(|f| f.abs()).fold(0.0, f64::max);
         assert!(pushed > 1.0, "the floor pushes: {:?}", d.qfrc_constraint);
-        let error = |constraints: Constraints| -> (f64, f64) {
+        let error = |constraints: Constraints, contacts: super::Contacts| -> (f64, f64) {
             let mut r = engine(&m);
+            r.set_contacts(&m, contacts);
             r.set_constraints(&m, constraints);
             r.set_state(&m, &qpos, &qvel);
             let mut ours = crate::Data::new(&m);
@@ -166,10 +168,10 @@ mod tests {
             let dv = max_difference(&ours.qvel, &d.qvel);
             (dq, dv)
         };
-        let (dq, dv) = error(Constraints::Mujoco);
+        let (dq, dv) = error(Constraints::Mujoco, super::Contacts::Mujoco);
         eprintln!("HalfCheetah pressed into the floor (|qfrc_constraint| up to {pushed:.1}): qpos {dq:.2e}, qvel {dv:.2e} from the MuJoCo engine");
         assert!(dq < 1e-9 && dv < 1e-9, "qpos {dq:e}, qvel {dv:e} from the MuJoCo engine");
-        let (dq, dv) = error(Constraints::Rapier);
+        let (dq, dv) = error(Constraints::Rapier, super::Contacts::Soft);
         eprintln!("with rapier's own contacts: qpos {dq:.2e}, qvel {dv:.2e}");
         assert!(dv > 1e-4, "rapier's contacts are not MuJoCo's: qvel {dv:e}");
         let mut r = engine(&m);
