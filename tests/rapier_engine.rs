@@ -282,32 +282,23 @@ fn bad_physics_choices_are_errors() {
     assert!(e.contains("'rapier_substeps'") && e.contains("rapier"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_substeps": 0}));
     assert!(e.contains("'rapier_substeps'"), "{e}");
-    let e = err("Hopper-v4", json!({"rapier_coriolis": "explicit"}));
-    assert!(e.contains("'rapier_coriolis'") && e.contains("rapier"), "{e}");
-    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_coriolis": "semi"}));
-    assert!(e.contains("'rapier_coriolis'") && e.contains("explicit, implicit"), "{e}");
-    let e = err("Hopper-v4", json!({"rapier_mass_matrix": "tree"}));
-    assert!(e.contains("'rapier_mass_matrix'") && e.contains("rapier"), "{e}");
-    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_mass_matrix": "sparse"}));
-    assert!(e.contains("'rapier_mass_matrix'") && e.contains("tree, dense"), "{e}");
-    let e = err("Hopper-v4", json!({"rapier_damping": "implicit"}));
-    assert!(e.contains("'rapier_damping'") && e.contains("rapier"), "{e}");
-    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_damping": "explicit"}));
-    assert!(e.contains("'rapier_damping'") && e.contains("implicit, after-constraints"), "{e}");
-    let e = err("Hopper-v4", json!({"rapier_positions": "trapezoid"}));
-    assert!(e.contains("'rapier_positions'") && e.contains("rapier"), "{e}");
-    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_positions": "rk4"}));
-    assert!(e.contains("'rapier_positions'") && e.contains("euler, trapezoid"), "{e}");
-    let e = err("Hopper-v4", json!({"rapier_constraints": "mujoco"}));
-    assert!(e.contains("'rapier_constraints'") && e.contains("rapier"), "{e}");
-    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_constraints": "bullet"}));
-    assert!(e.contains("'rapier_constraints'") && e.contains("rapier, mujoco"), "{e}");
-    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_limits": "hard"}));
-    assert!(e.contains("'rapier_limits'") && e.contains("soft, mujoco"), "{e}");
-    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_contacts": "hard"}));
-    assert!(e.contains("'rapier_contacts'") && e.contains("soft, mujoco"), "{e}");
-    let e = err("Hopper-v4", json!({"rapier_contacts": "mujoco"}));
-    assert!(e.contains("'rapier_contacts'") && e.contains("rapier"), "{e}");
+    // Each named choice: refused without rapier, and a value that is none of them names them all.
+    let choices = [
+        ("rapier_coriolis", "explicit", "semi", "explicit, implicit"),
+        ("rapier_mass_matrix", "tree", "sparse", "tree, dense"),
+        ("rapier_damping", "implicit", "explicit", "implicit, after-constraints"),
+        ("rapier_positions", "trapezoid", "rk4", "euler, trapezoid"),
+        ("rapier_constraints", "mujoco", "bullet", "rapier, mujoco"),
+        ("rapier_limits", "mujoco", "hard", "soft, mujoco"),
+        ("rapier_contacts", "mujoco", "hard", "soft, mujoco"),
+    ];
+    for (key, good, bad, names) in choices {
+        let quoted = format!("'{key}'");
+        let e = err("Hopper-v4", json!({ key: good }));
+        assert!(e.contains(&quoted) && e.contains("rapier"), "{e}");
+        let e = err("Hopper-v4", json!({"physics": "rapier", key: bad}));
+        assert!(e.contains(&quoted) && e.contains(names), "{e}");
+    }
     let e = err("Hopper-v4", json!({"rapier_iterations": 4}));
     assert!(e.contains("'rapier_iterations'") && e.contains("rapier"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_iterations": 0}));

@@ -262,6 +262,12 @@ impl RapierRobot {
         &self.multibodies[self.multibody.expect("the robot has no multibody")]
     }
 
+    /// The robot's multibody, to change its settings (`None` for a lone free body, which rapier
+    /// keeps as a plain rigid body).
+    pub fn try_multibody_mut(&mut self) -> Option<&mut Multibody> {
+        self.multibody.and_then(|i| self.multibodies.get_multibody_mut(i))
+    }
+
     /// Write MuJoCo joint coordinates into the multibody and run rapier's forward kinematics, so
     /// that every link's rigid body has its pose for `qpos`.
     pub fn set_qpos(&mut self, model: &Model, qpos: &[f64]) {

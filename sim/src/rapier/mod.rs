@@ -215,21 +215,21 @@ impl PhysicsHooks for PairFilter {
 impl RapierEngine {
     /// Integrate the robot's velocity-product forces as `coriolis` says (every multibody).
     pub fn set_coriolis(&mut self, coriolis: Coriolis) {
-        if let Some(mb) = self.robot.multibody.and_then(|i| self.robot.multibodies.get_multibody_mut(i)) {
+        if let Some(mb) = self.robot.try_multibody_mut() {
             mb.set_explicit_coriolis(coriolis == Coriolis::Explicit);
         }
     }
 
     /// Assemble and factor the robot's mass matrix as `mass_matrix` says (every multibody).
     pub fn set_mass_matrix(&mut self, mass_matrix: MassMatrix) {
-        if let Some(mb) = self.robot.multibody.and_then(|i| self.robot.multibodies.get_multibody_mut(i)) {
+        if let Some(mb) = self.robot.try_multibody_mut() {
             mb.set_tree_mass_matrix(mass_matrix == MassMatrix::Tree);
         }
     }
 
     /// Apply the robot's joint damping as `damping` says (every multibody).
     pub fn set_damping(&mut self, damping: Damping) {
-        if let Some(mb) = self.robot.multibody.and_then(|i| self.robot.multibodies.get_multibody_mut(i)) {
+        if let Some(mb) = self.robot.try_multibody_mut() {
             mb.set_damping_after_constraints(damping == Damping::AfterConstraints);
         }
     }
@@ -241,7 +241,7 @@ impl RapierEngine {
 
     /// Move the robot's coordinates as `positions` says (every multibody).
     pub fn set_positions(&mut self, positions: Positions) {
-        if let Some(mb) = self.robot.multibody.and_then(|i| self.robot.multibodies.get_multibody_mut(i)) {
+        if let Some(mb) = self.robot.try_multibody_mut() {
             mb.set_trapezoid_positions(positions == Positions::Trapezoid);
         }
     }
