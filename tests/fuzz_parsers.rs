@@ -217,6 +217,7 @@ fn hostile_kwargs() -> impl Strategy<Value = serde_json::Map<String, serde_json:
         "rapier_mass_matrix",
         "rapier_damping",
         "rapier_positions",
+        "rapier_stepping",
         "rapier_constraints",
         "rapier_limits",
         "rapier_contacts",

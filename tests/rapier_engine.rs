@@ -29,33 +29,40 @@ fn report(id: &str, extra: serde_json::Value) -> Fidelity {
     f
 }
 
-/// Per id, with the robot's rapier settings (its sidecar's `[rapier]` table: substeps, sweeps
-/// per substep and position integration, chosen on the replay grids, docs/measurements.md
+/// Per id, with the robot's rapier settings (its sidecar's `[rapier]` table: stepping, substeps,
+/// sweeps and position integration, chosen on the replay grids, docs/measurements.md
 /// 2026-12-24), rapier's soft constraints without their stabilization pass, the
 /// velocity-product forces explicit, MuJoCo's joint-limit rows and MuJoCo's contact rows (vendor
-/// patches 0001-0004), the mass matrix along the tree and, on MuJoCo's Euler, the damping after
-/// the constraints (0005, 0007; 2026-12-24, AMD EPYC Zen 3): next_qpos max-error median and p95 over all
-/// lines, the median over constraint-free lines, and next_qvel RMS/std. Issue 44's targets: median
-/// <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-5 (HalfCheetah 1e-9), RMS/std <= 0.05.
+/// patches 0001-0004), the mass matrix along the tree, on MuJoCo's Euler the damping after the
+/// constraints (0005, 0007) and on MuJoCo's RK4 MuJoCo's tableau over one-substep stages
+/// (`"rapier_stepping": "rk4"`, 0008; all but Hopper): next_qpos max-error median and p95 over
+/// all lines, the median over constraint-free lines, and next_qvel RMS/std (2026-12-24, AMD
+/// EPYC Zen 3). Issue 44's targets: median <= 1e-3, p95 <= 1e-2, constraint-free <= 1e-5
+/// (HalfCheetah 1e-9), RMS/std <= 0.05.
 const MEASURED: [(&str, f64, f64, f64, f64); 7] = [
-    // 8 substeps, trapezoid.
-    ("InvertedPendulum-v4", 2.63e-05, 1.77e-03, 3.37e-05, 0.0382),
-    // 4 substeps, 4 sweeps, trapezoid (rapier's contacts: 1.2e-4, 2.2e-3, 9.7e-7, 0.068).
+    // RK4, 4 sweeps (8 substeps, trapezoid, before: 2.6e-5, 1.8e-3, 3.4e-5, 0.038).
+    ("InvertedPendulum-v4", 2.78e-17, 4.44e-16, 6.94e-18, 1.0e-11),
+    // 4 substeps, 4 sweeps, trapezoid (rapier's contacts: 1.2e-4, 2.2e-3, 9.7e-7, 0.068; RK4 at
+    // 10 sweeps: 3.4e-13, 1.2e-8, 8.9e-14, 1.5e-7, at a third of the speed).
     ("Hopper-v4", 2.19e-06, 9.06e-05, 9.73e-07, 0.00438),
-    // 2 substeps, 10 sweeps, trapezoid (rapier's contacts: 8.2e-4, 1.5e-2, 7.3e-5, 0.062).
-    ("Walker2d-v4", 3.33e-04, 4.56e-03, 7.26e-05, 0.0161),
+    // RK4, 10 sweeps (2 substeps, 10 sweeps, trapezoid, before: 3.3e-4, 4.6e-3, 7.3e-5, 0.016;
+    // rapier's contacts: 8.2e-4, 1.5e-2, 7.3e-5, 0.062).
+    ("Walker2d-v4", 8.9e-12, 2.0e-04, 3.3e-12, 0.0027),
     // 1 substep, 100 sweeps, Euler positions, the damping after the constraints (patch 0007;
     // with it inside them, 10 sweeps: 4.6e-4, 2.5e-2, 2.4e-11, 0.038): constraint-free, MuJoCo's
     // Euler to round-off (3.4e-3 with rapier's semi-implicit Coriolis); rapier's contacts:
     // 6.4e-3, 4.9e-2, 0.135.
     ("HalfCheetah-v4", 1.50e-11, 1.01e-07, 2.42e-11, 1.01e-05),
-    // 4 substeps, trapezoid; fluid forces from MuJoCo's model, held over the timestep.
-    ("Swimmer-v4", 1.96e-04, 1.36e-03, 1.89e-04, 0.013),
-    // Free roots: rapier's free root at the torso's centre of mass. Ant: 8 substeps, 1 sweep,
-    // trapezoid (rapier's contacts: 6.6e-3, 2.7e-2, 2.8e-3, 0.184); Humanoid: 16 substeps, 30
-    // sweeps, trapezoid (rapier's contacts: 4.8e-3, 2.4e-2, 4.3e-4, 0.125).
-    ("Ant-v4", 3.51e-03, 1.64e-02, 6.99e-05, 0.095),
-    ("Humanoid-v4", 5.23e-04, 2.06e-03, 4.32e-04, 0.0217),
+    // RK4, 1 sweep, the fluid's forces at each stage's state (4 substeps, trapezoid, the forces
+    // held over the timestep, before: 2.0e-4, 1.4e-3, 1.9e-4, 0.013).
+    ("Swimmer-v4", 4.0e-13, 2.8e-12, 4.0e-13, 3.8e-11),
+    // Free roots: rapier's free root at the torso's centre of mass. Ant: RK4, 10 sweeps (8
+    // substeps, 1 sweep, trapezoid, before: 3.5e-3, 1.6e-2, 7.0e-5, 0.095; rapier's contacts:
+    // 6.6e-3, 2.7e-2, 2.8e-3, 0.184); Humanoid: RK4, 10 sweeps (16 substeps, 30 sweeps,
+    // trapezoid, before: 5.2e-4, 2.1e-3, 4.3e-4, 0.022; rapier's contacts: 4.8e-3, 2.4e-2,
+    // 4.3e-4, 0.125).
+    ("Ant-v4", 3.3e-08, 1.5e-04, 1.0e-12, 0.0058),
+    ("Humanoid-v4", 1.3e-06, 5.5e-04, 1.3e-11, 0.0059),
 ];
 
 /// Open loop on rapier, as `rl replay --mode rollout --report` measures it: each trace episode
@@ -82,17 +89,17 @@ fn open_loop_25(id: &str) -> f64 {
     worst
 }
 
-/// Issue 44's open-loop target, within 1e-2 at 25 steps, on the robots that meet it (measured
-/// 2026-12-24: Hopper-v4 3.4e-3, Swimmer-v4 6.7e-3, HalfCheetah-v4 2.4e-3 at its 100 sweeps,
-/// 2.6e-2 at 30; Walker2d-v4, printed, misses at 6.1e-2). Bounds at the target: the motion is
-/// chaotic beyond (HalfCheetah 0.3 at 50 steps).
+/// Issue 44's open-loop target, within 1e-2 at 25 steps, on Hopper, Walker2d, HalfCheetah and
+/// Swimmer (measured 2026-12-24, seventh session: Hopper-v4 3.4e-3 on its substeps, Walker2d-v4
+/// 1.3e-3 and Swimmer-v4 3.2e-11 on RK4 stepping, before it 6.1e-2 and 6.7e-3; HalfCheetah-v4
+/// 2.4e-3 at its 100 sweeps, 2.6e-2 at 30). Bounds at the target: the motion is chaotic beyond
+/// (HalfCheetah 0.3 at 50 steps).
 #[test]
 fn open_loop_stays_near_mujoco_for_25_steps() {
-    for id in ["Hopper-v4", "Swimmer-v4", "HalfCheetah-v4"] {
+    for id in ["Hopper-v4", "Walker2d-v4", "Swimmer-v4", "HalfCheetah-v4"] {
         let e = open_loop_25(id);
         assert!(e < 1e-2, "{id}: open loop {e:e} from MuJoCo at step 25");
     }
-    open_loop_25("Walker2d-v4");
 }
 
 /// Each id within 2x its measured figures (the errors are deterministic; 2x leaves room for a
@@ -102,11 +109,13 @@ fn every_robot_steps_near_mujoco() {
     for (id, median, p95, free, qvel) in MEASURED {
         let f = report(id, json!({}));
         assert!(f.free_lines > 0, "{id}: the trace has constraint-free lines");
+        // Round-off figures get a floor: their last bits are a platform's.
+        let bound = |x: f64| 2.0 * x + 1e-14;
         assert!(
-            f.qpos_err_median <= 2.0 * median
-                && f.qpos_err_p95 <= 2.0 * p95
-                && f.free_qpos_err_median <= 2.0 * free
-                && f.qvel_norm_rms <= 2.0 * qvel
+            f.qpos_err_median <= bound(median)
+                && f.qpos_err_p95 <= bound(p95)
+                && f.free_qpos_err_median <= bound(free)
+                && f.qvel_norm_rms <= 2.0 * qvel + 1e-9
                 && f.terminated_agreement >= 0.99,
             "{id}: {f:?}"
         );
@@ -134,7 +143,9 @@ fn hopper_meets_the_one_step_targets() {
 /// rapier's contact impulses, on the bodies MuJoCo has them on. Measured 2026-12-24 on the
 /// committed trace (40,320 entries), as (non-zero in both, in MuJoCo's only, in rapier's only,
 /// cosine similarity): rapier's contacts (`"rapier_contacts": "soft"`) 1,980, 60, 1,350, 0.69
-/// (its speculative rows touch down in more lines); MuJoCo's rows 1,866, 174, 606, 0.79.
+/// (its speculative rows touch down in more lines); MuJoCo's rows 1,866, 174, 606, 0.79; with
+/// RK4 stepping (seventh session) rapier's contacts 2,016, 24, 1,506, 0.72, MuJoCo's rows
+/// 1,998, 42, 36, 0.98 (the impulses are the last stage's, as MuJoCo's forces are).
 #[test]
 fn ant_contact_forces_come_from_rapier_contacts() {
     let path = format!("{}/tests/data/Ant-v4.contact_forces.trace.jsonl.gz", env!("CARGO_MANIFEST_DIR"));
@@ -218,9 +229,26 @@ fn substeps_and_positions_are_parameters() {
     );
 }
 
+/// `rapier_stepping` reaches the engine: on Ant-v4 (RK4 stepping by its sidecar) rapier's
+/// substeps at the robot's earlier 8 substeps, 1 sweep and trapezoid positions replay as they
+/// did (median 3.5e-3), and RK4 over one-substep stages at 10 sweeps is MuJoCo's RK4 to the
+/// sweeps' convergence (median 3.3e-8, constraint-free 1.0e-12, measured 2026-12-24).
+#[test]
+fn rk4_stepping_is_mujocos_rk4() {
+    let substeps = report(
+        "Ant-v4",
+        json!({"rapier_stepping": "substeps", "rapier_substeps": 8, "rapier_iterations": 1, "rapier_positions": "trapezoid"}),
+    );
+    let rk4 = report("Ant-v4", json!({"rapier_stepping": "rk4"}));
+    assert!(substeps.qpos_err_median > 1e-3 && substeps.free_qpos_err_median > 1e-5, "{substeps:?}");
+    assert!(rk4.qpos_err_median < 1e-6 && rk4.free_qpos_err_median < 1e-10, "{rk4:?}");
+}
+
 /// MuJoCo's joint-limit rows (vendor patch 0003, the default) against rapier's soft rows
-/// (`"rapier_limits": "soft"`), everything else the default: Ant-v4's median 2.2e-2 -> 3.5e-3
-/// and p95 3.8e-2 -> 1.6e-2, Walker2d-v4's 1.8e-3 -> 3.3e-4 (measured 2026-12-24).
+/// (`"rapier_limits": "soft"`), everything else the default (RK4 stepping on both robots since
+/// the seventh session): Ant-v4's median 2.7e-2 -> 3.3e-8 and p95 1.0e-1 -> 1.5e-4,
+/// Walker2d-v4's 1.0e-3 -> 8.9e-12 (measured 2026-12-24; on the substeps before, Ant 2.2e-2 ->
+/// 3.5e-3 and Walker2d 1.8e-3 -> 3.3e-4).
 #[test]
 fn mujocos_limit_rows_beat_rapiers_soft_rows() {
     for id in ["Ant-v4", "Walker2d-v4"] {
@@ -254,9 +282,9 @@ fn damping_after_the_constraints_is_mujocos_euler() {
 
 /// MuJoCo's contact rows (vendor patch 0004, the default) against rapier's contact constraints
 /// (`"rapier_contacts": "soft"`, one sweep per substep as before), everything else the default:
-/// on every robot with contacts the median, p95 and qvel RMS/std all fall (Hopper-v4 1.2e-4 ->
-/// 2.2e-6, Walker2d-v4 8.2e-4 -> 3.3e-4, HalfCheetah-v4 6.4e-3 -> 4.6e-4, Ant-v4 6.6e-3 -> 3.5e-3,
-/// Humanoid-v4 4.8e-3 -> 5.2e-4; measured 2026-12-24).
+/// on every robot with contacts the median, p95 and qvel RMS/std all fall (measured 2026-12-24,
+/// seventh session, medians: Hopper-v4 1.2e-4 -> 2.2e-6, Walker2d-v4 3.3e-5 -> 8.9e-12,
+/// HalfCheetah-v4 5.7e-3 -> 1.5e-11, Ant-v4 4.6e-3 -> 3.3e-8, Humanoid-v4 4.3e-3 -> 1.3e-6).
 #[test]
 fn mujocos_contact_rows_beat_rapiers_contacts() {
     for id in ["Hopper-v4", "Walker2d-v4", "HalfCheetah-v4", "Ant-v4", "Humanoid-v4"] {
@@ -280,6 +308,10 @@ fn bad_physics_choices_are_errors() {
     assert!(e.contains("'physics'") && e.contains("bullet"), "{e}");
     let e = err("Hopper-v4", json!({"rapier_substeps": 4}));
     assert!(e.contains("'rapier_substeps'") && e.contains("rapier"), "{e}");
+    let e = err("Ant-v4", json!({"physics": "rapier", "rapier_substeps": 4}));
+    assert!(e.contains("rk4") && e.contains("one rapier substep per stage"), "{e}");
+    let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_stepping": "heun"}));
+    assert!(e.contains("'rapier_stepping'") && e.contains("substeps, rk4"), "{e}");
     let e = err("Hopper-v4", json!({"physics": "rapier", "rapier_substeps": 0}));
     assert!(e.contains("'rapier_substeps'"), "{e}");
     // Each named choice: refused without rapier, and a value that is none of them names them all.

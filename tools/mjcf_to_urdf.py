@@ -23,10 +23,11 @@ JNT = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
 # How the rapier engine steps each robot (substeps per timestep, position integration): not
 # MuJoCo's, but chosen per robot on the replay grid of the committed traces (docs/measurements.md,
 # 2026-12-24, "rapier substeps and positions"), and kept here so a regenerated sidecar keeps it.
-RAPIER = {
-    "hopper": (4, 4, "trapezoid"), "walker2d": (2, 10, "trapezoid"), "walker2d_v5": (2, 4, "trapezoid"),
-    "swimmer": (4, 1, "trapezoid"), "inverted_pendulum": (8, 1, "trapezoid"), "ant": (8, 1, "trapezoid"),
-    "humanoid": (16, 30, "trapezoid"), "half_cheetah": (1, 10, "euler"),
+RAPIER = {  # stepping, substeps, sweeps per substep, positions (None: not used by RK4 stepping)
+    "hopper": ("substeps", 4, 4, "trapezoid"), "half_cheetah": ("substeps", 1, 100, "euler"),
+    "walker2d": ("rk4", 1, 10, None), "walker2d_v5": ("rk4", 1, 10, None),
+    "swimmer": ("rk4", 1, 1, None), "inverted_pendulum": ("rk4", 1, 4, None),
+    "ant": ("rk4", 1, 10, None), "humanoid": ("rk4", 1, 10, None),
 }
 
 
@@ -173,8 +174,10 @@ def main():
          f"iterations = {o.iterations}", f"tolerance = {r(o.tolerance)}",
          f'solver = "{ {0: "pgs", 1: "cg", 2: "newton"}[int(o.solver)] }"', ""]
     if robot in RAPIER:
-        substeps, iterations, positions = RAPIER[robot]
-        t += ["[rapier]", f"substeps = {substeps}", f"iterations = {iterations}", f'positions = "{positions}"', ""]
+        stepping, substeps, iterations, positions = RAPIER[robot]
+        t += ["[rapier]"] + ([f'stepping = "{stepping}"'] if stepping != "substeps" else [])
+        t += [f"substeps = {substeps}", f"iterations = {iterations}"]
+        t += ([f'positions = "{positions}"'] if positions else []) + [""]
     for j in range(m.njnt):
         d = m.jnt_dofadr[j]
         t += ["[[joint]]", f'name = "{jnt_name(j)}"', f'type = "{JNT[m.jnt_type[j]]}"',

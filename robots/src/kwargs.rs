@@ -134,7 +134,8 @@ impl<'a> Kwargs<'a> {
     /// `sim::rapier::MassMatrix`), `rapier_damping` ("implicit", rapier's own, or
     /// "after-constraints"; default by the model's integrator, `sim::rapier::default_damping`) and
     /// `rapier_positions` ("euler" or "trapezoid"; default by the model's integrator,
-    /// `sim::rapier::default_positions`) and `rapier_constraints` ("rapier", the default, or
+    /// `sim::rapier::default_positions`) and `rapier_stepping` ("substeps" or "rk4"; default the
+    /// model's, `sim::rapier::default_stepping`) and `rapier_constraints` ("rapier", the default, or
     /// "mujoco": the MuJoCo engine's constraint forces, a diagnostic, `sim::rapier::Constraints`)
     /// and `rapier_limits` ("soft" or "mujoco", the default: `sim::rapier::Limits`) and
     /// `rapier_contacts` ("soft" or "mujoco", the default: `sim::rapier::Contacts`).
@@ -149,6 +150,7 @@ impl<'a> Kwargs<'a> {
         let rapier_mass_matrix = self.rapier_option("rapier_mass_matrix", physics)?.unwrap_or_default();
         let rapier_damping = self.rapier_option("rapier_damping", physics)?;
         let rapier_positions = self.rapier_option("rapier_positions", physics)?;
+        let rapier_stepping = self.rapier_option("rapier_stepping", physics)?;
         let rapier_constraints = self.rapier_option("rapier_constraints", physics)?.unwrap_or_default();
         let rapier_limits = self.rapier_option("rapier_limits", physics)?.unwrap_or_default();
         let rapier_contacts = self.rapier_option("rapier_contacts", physics)?.unwrap_or_default();
@@ -160,6 +162,7 @@ impl<'a> Kwargs<'a> {
             rapier_mass_matrix,
             rapier_damping,
             rapier_positions,
+            rapier_stepping,
             rapier_constraints,
             rapier_limits,
             rapier_contacts,

@@ -39,7 +39,13 @@
 //! earlier defaults' hashes (the dense path is unchanged bit for bit). With patch 0007 the
 //! damping of MuJoCo's Euler models acts after the constraints and HalfCheetah sweeps 100 times
 //! per substep: its defaults' rapier hashes were generated then, and a case with
-//! `"rapier_damping": "implicit", "rapier_iterations": 10` keeps the earlier default's.
+//! `"rapier_damping": "implicit", "rapier_iterations": 10` keeps the earlier default's. With
+//! RK4 stepping (`sim/src/rapier/rk4.rs`, vendor patch 0008) the sidecars of Walker2d, Swimmer,
+//! InvertedPendulum, Ant and Humanoid take `stepping = "rk4"`: their defaults' rapier hashes
+//! were generated then; the upstream cases say `"rapier_stepping": "substeps"`, three cases
+//! (`SUBSTEPPED`) and Humanoid's dense one give the earlier defaults' substeps and sweeps, and
+//! all of them keep their hashes (a set state now also moves the colliders, which changed no
+//! hash: the engine builds its world anew at a set state).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -175,42 +181,42 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Humanoid-v5", r#"{}"#, 0x01985b69cc08ee28),
     (
         "Hopper-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xbf52d535b41c5d29,
     ),
     (
         "Hopper-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x179387992de15c89,
     ),
     (
         "Walker2d-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xfcaaf1719cd56aa2,
     ),
     (
         "Walker2d-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x32fe3937ba7e6688,
     ),
     (
         "InvertedPendulum-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x46a78798305d135c,
     ),
     (
         "InvertedPendulum-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x11c6155a05edda63,
     ),
     (
         "Swimmer-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xe089ec02bb49ddb9,
     ),
     (
         "Swimmer-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x8c558999cea23d2f,
     ),
     (
@@ -225,44 +231,63 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ),
     (
         "Ant-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xc228920d82553bce,
     ),
     (
         "Ant-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x91c1bf09daf1ecc7,
     ),
     (
         "Humanoid-v4",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0x92670dfcf5be10fd,
     ),
     (
         "Humanoid-v5",
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#,
         0xc9d276ab53f5d9a8,
     ),
     ("Hopper-v4", r#"{"physics": "rapier"}"#, 0xfe19836c81952b6f),
     ("Hopper-v5", r#"{"physics": "rapier"}"#, 0xbc1c3df49e15970d),
-    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0x78e5bb14c8ec00b8),
-    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0xf96718f0d2c9a6b2),
-    ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0xb40d7a3b5eb2d629),
-    ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0x4c344c2cd76ef5f2),
-    ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0x0f500256a09dcbc4),
-    ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0xde4e0b6f5079f666),
+    ("Walker2d-v4", r#"{"physics": "rapier"}"#, 0xb62f867c190e7351),
+    ("Walker2d-v5", r#"{"physics": "rapier"}"#, 0x6f8bd4472add5252),
+    ("InvertedPendulum-v4", r#"{"physics": "rapier"}"#, 0xb6ba1e704a38a47b),
+    ("InvertedPendulum-v5", r#"{"physics": "rapier"}"#, 0x030d4e1301e1b610),
+    ("Swimmer-v4", r#"{"physics": "rapier"}"#, 0x506b9d5ca515b265),
+    ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0x8144514a0ffa3b1d),
     ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x16b3d5ea600449ff),
     ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0x212ee349c4df7c65),
-    ("Ant-v4", r#"{"physics": "rapier"}"#, 0xcdfd691cad602e2c),
-    ("Ant-v5", r#"{"physics": "rapier"}"#, 0xeb0ec7266ff9deef),
-    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0xfd7e5fdd0387d1e3),
-    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x720c99e7df1c38e6),
+    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x902e17efb1f6765c),
+    ("Ant-v5", r#"{"physics": "rapier"}"#, 0xd1f55d46fcaa6c9e),
+    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0xe6a66ff4aa723bac),
+    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0xbaa57c8daf86ee5b),
     ("Hopper-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#, 0xbb0114bbcdd80db5),
-    ("Humanoid-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#, 0x109ae8e3aed2f988),
+    (
+        "Humanoid-v4",
+        r#"{"physics": "rapier", "rapier_mass_matrix": "dense", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_iterations": 30, "rapier_positions": "trapezoid"}"#,
+        0x109ae8e3aed2f988,
+    ),
     (
         "HalfCheetah-v4",
         r#"{"physics": "rapier", "rapier_damping": "implicit", "rapier_iterations": 10}"#,
         0x67f5dfddb0f9b87e,
+    ),
+    (
+        "Walker2d-v4",
+        r#"{"physics": "rapier", "rapier_stepping": "substeps", "rapier_substeps": 2, "rapier_iterations": 10, "rapier_positions": "trapezoid"}"#,
+        0x78e5bb14c8ec00b8,
+    ),
+    (
+        "Ant-v4",
+        r#"{"physics": "rapier", "rapier_stepping": "substeps", "rapier_substeps": 8, "rapier_iterations": 1, "rapier_positions": "trapezoid"}"#,
+        0xcdfd691cad602e2c,
+    ),
+    (
+        "Humanoid-v4",
+        r#"{"physics": "rapier", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_iterations": 30, "rapier_positions": "trapezoid"}"#,
+        0xfd7e5fdd0387d1e3,
     ),
     ("Ant-v4", r#"{"use_contact_forces": true}"#, 0xc32fc389a33ea7cd),
     ("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#, 0x729e176a4744734d),
@@ -313,6 +338,23 @@ fn print_golden_hashes() {
     }
 }
 
+/// The RK4 robots' earlier rapier defaults, before their sidecars took `stepping = "rk4"`:
+/// rapier's substeps with the trapezoid rule, at the substeps and sweeps they had.
+const SUBSTEPPED: [(&str, &str); 3] = [
+    (
+        "Walker2d-v4",
+        r#"{"physics": "rapier", "rapier_stepping": "substeps", "rapier_substeps": 2, "rapier_iterations": 10, "rapier_positions": "trapezoid"}"#,
+    ),
+    (
+        "Ant-v4",
+        r#"{"physics": "rapier", "rapier_stepping": "substeps", "rapier_substeps": 8, "rapier_iterations": 1, "rapier_positions": "trapezoid"}"#,
+    ),
+    (
+        "Humanoid-v4",
+        r#"{"physics": "rapier", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_iterations": 30, "rapier_positions": "trapezoid"}"#,
+    ),
+];
+
 /// rapier's own integration, unpatched in effect (vendor patches 0001-0004 switched off): the
 /// semi-implicit velocity-product forces, Euler positions, rapier's soft limit rows and its
 /// contact constraints with one sweep per substep, with the
@@ -322,7 +364,7 @@ fn upstream_rapier(id: &str) -> &'static str {
     if id.starts_with("HalfCheetah") {
         r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 1, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#
     } else {
-        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#
+        r#"{"physics": "rapier", "rapier_coriolis": "implicit", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_positions": "euler", "rapier_limits": "soft", "rapier_contacts": "soft", "rapier_iterations": 1}"#
     }
 }
 
@@ -332,8 +374,14 @@ fn cases() -> Vec<(&'static str, &'static str)> {
     c.extend(robots::ENV_IDS.iter().map(|&id| (id, upstream_rapier(id))));
     c.extend(robots::ENV_IDS.iter().map(|&id| (id, r#"{"physics": "rapier"}"#)));
     c.push(("Hopper-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#));
-    c.push(("Humanoid-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#));
+    c.push((
+        "Humanoid-v4",
+        r#"{"physics": "rapier", "rapier_mass_matrix": "dense", "rapier_stepping": "substeps", "rapier_substeps": 16, "rapier_iterations": 30, "rapier_positions": "trapezoid"}"#,
+    ));
     c.push(("HalfCheetah-v4", r#"{"physics": "rapier", "rapier_damping": "implicit", "rapier_iterations": 10}"#));
+    for (id, kwargs) in SUBSTEPPED {
+        c.push((id, kwargs));
+    }
     c.push(("Ant-v4", r#"{"use_contact_forces": true}"#));
     c.push(("Humanoid-v4", r#"{"contact_cost_weight": 5e-7}"#));
     c.push(("Hopper-v4", r#"{"terminate_when_unhealthy": false}"#));

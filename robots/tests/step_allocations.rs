@@ -143,16 +143,19 @@ fn a_step_on_the_mujoco_engine_allocates_nothing() {
 /// was measured (2026-12-24, vendor patches 0001-0006, each robot's own substeps; the tree mass
 /// matrix of patch 0005 and the reused buffers of 0006 took Humanoid-v4 from 197 to 2, Ant-v4
 /// from 133 to 5, Hopper-v4 from 60 to 4, and the robots without contacts in the stretch to 0),
-/// so that a change adding allocations to the hot path fails here. Printed with `-- --nocapture`.
+/// so that a change adding allocations to the hot path fails here. RK4 stepping (the seventh
+/// session) detects the contacts at each of its four stages, so parry's new manifolds come four
+/// times a step: Walker2d-v4 4 -> 16, Ant-v4 5 -> 20; the others, with no contacts in the
+/// stretch or on substeps, as before. Printed with `-- --nocapture`.
 #[test]
 fn a_step_on_the_rapier_engine_allocates_no_more_than_measured() {
     const MEASURED: [(&str, usize); 7] = [
         ("InvertedPendulum-v4", 0),
         ("Hopper-v4", 4),
-        ("Walker2d-v4", 4),
+        ("Walker2d-v4", 16),
         ("HalfCheetah-v4", 5),
         ("Swimmer-v4", 0),
-        ("Ant-v4", 5),
+        ("Ant-v4", 20),
         ("Humanoid-v4", 2),
     ];
     let rapier = serde_json::json!({"physics": "rapier"}).as_object().unwrap().clone();

@@ -85,6 +85,8 @@ pub struct Data {
     pub contacts: Vec<Contact>,
     pub efc: Efc,
     pub(crate) scratch: Scratch,
+    /// The RK4 integrator's stages.
+    pub(crate) rk4: crate::mujoco::integrate::Rk4Stages,
 }
 
 /// Work buffers.
@@ -112,12 +114,6 @@ pub(crate) struct Scratch {
     pub tvec: Vec<f64>,
     pub active: Vec<usize>,
     pub q0: Vec<f64>,
-    pub v0: Vec<f64>,
-    pub qk: [Vec<f64>; 4],
-    pub vk: [Vec<f64>; 4],
-    pub ak: [Vec<f64>; 4],
-    /// RK4 stages' rotation rates in the exponential's coordinates (free joints; RKMK).
-    pub rk: [Vec<f64>; 4],
     pub qtmp: Vec<f64>,
     /// A contact point's translational Jacobian (3 x nv) while its rows are built.
     pub contact_jac: Vec<f64>,
@@ -157,6 +153,7 @@ impl Data {
             contacts: Vec::with_capacity(64),
             efc: Efc::default(),
             scratch: Scratch::default(),
+            rk4: crate::mujoco::integrate::Rk4Stages::new(m),
         };
         let s = &mut d.scratch;
         s.link_acc = vec![SV::ZERO; nl];
@@ -168,13 +165,8 @@ impl Data {
         s.h = z(nv * nv);
         s.hl = z(nv * nv);
         s.q0 = z(m.nq);
-        s.v0 = z(nv);
         s.qtmp = z(m.nq);
         s.contact_jac = z(3 * nv);
-        s.vk = [z(nv), z(nv), z(nv), z(nv)];
-        s.qk = [z(m.nq), z(m.nq), z(m.nq), z(m.nq)];
-        s.ak = [z(nv), z(nv), z(nv), z(nv)];
-        s.rk = [z(nv), z(nv), z(nv), z(nv)];
         d
     }
 }

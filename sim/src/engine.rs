@@ -6,8 +6,8 @@ use crate::data::Data;
 use crate::derived::{self, Derived};
 use crate::model::Model;
 use crate::rapier::{
-    default_damping, default_iterations, default_positions, default_substeps, Constraints, Contacts, Coriolis, Damping,
-    Limits, MassMatrix, Positions, RapierEngine,
+    default_damping, default_iterations, default_positions, default_stepping, default_substeps, Constraints, Contacts,
+    Coriolis, Damping, Limits, MassMatrix, Positions, RapierEngine, Stepping,
 };
 use crate::SimError;
 
@@ -40,6 +40,8 @@ pub struct EngineOptions {
     /// Where rapier's joint damping acts (`None`: [`default_damping`]).
     pub rapier_damping: Option<Damping>,
     pub rapier_positions: Option<Positions>,
+    /// How rapier advances a timestep (`None`: [`default_stepping`]).
+    pub rapier_stepping: Option<Stepping>,
     /// Where rapier's constraint forces come from ([`Constraints::Mujoco`]: a diagnostic).
     pub rapier_constraints: Constraints,
     /// How rapier's joint-limit rows are made.
@@ -122,7 +124,17 @@ impl Engine {
 
 /// The rapier world of `model` as `options` say.
 fn rapier_world(model: &Model, options: &EngineOptions) -> Result<RapierEngine, SimError> {
-    let n = options.rapier_substeps.unwrap_or_else(|| default_substeps(model));
+    let stepping = options.rapier_stepping.unwrap_or_else(|| default_stepping(model));
+    if let (Stepping::Rk4, Some(n @ 2..)) = (stepping, options.rapier_substeps) {
+        return Err(SimError::State(format!(
+            "'rapier_substeps' {n} with rk4 stepping (the model's default or 'rapier_stepping'): rk4 takes one \
+             rapier substep per stage; give \"rapier_stepping\": \"substeps\" to substep"
+        )));
+    }
+    let n = options.rapier_substeps.unwrap_or_else(|| match stepping {
+        Stepping::Rk4 => 1,
+        Stepping::Substeps => default_substeps(model),
+    });
     let mut world = RapierEngine::new(model, n)?;
     world.set_iterations(options.rapier_iterations.unwrap_or_else(|| default_iterations(model)));
     world.set_coriolis(options.rapier_coriolis);
@@ -132,6 +144,7 @@ fn rapier_world(model: &Model, options: &EngineOptions) -> Result<RapierEngine, 
     world.set_limits(model, options.rapier_limits);
     world.set_contacts(model, options.rapier_contacts);
     world.set_constraints(model, options.rapier_constraints);
+    world.set_stepping(model, stepping)?;
     Ok(world)
 }
 

@@ -60,7 +60,7 @@ pub mod spatial;
 pub use data::Data;
 pub use engine::{Engine, EngineOptions, Physics};
 pub use model::Model;
-pub use rapier::{Constraints, Coriolis, Damping, Limits, MassMatrix, Positions};
+pub use rapier::{Constraints, Coriolis, Damping, Limits, MassMatrix, Positions, Stepping};
 /// The rapier3d crate the rapier engine is built on (its types appear in its public fields).
 pub use rapier3d_f64 as rapier3d;
 

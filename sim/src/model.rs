@@ -53,6 +53,7 @@ pub struct RapierDefaults {
     pub substeps: Option<usize>,
     pub iterations: Option<usize>,
     pub positions: Option<crate::rapier::Positions>,
+    pub stepping: Option<crate::rapier::Stepping>,
 }
 
 /// Joint kinds, as MuJoCo's `mjtJoint` (ball is not used by these robots).

@@ -33,6 +33,8 @@ pub struct RapierSpec {
     pub substeps: Option<usize>,
     pub iterations: Option<usize>,
     pub positions: Option<String>,
+    /// "substeps" (rapier's, the default) or "rk4" (MuJoCo's tableau, one substep per stage).
+    pub stepping: Option<String>,
 }
 
 /// Physics options, as MuJoCo's `<option>` plus the env's default frame skip.

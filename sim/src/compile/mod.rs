@@ -172,7 +172,14 @@ fn rapier_defaults(side: &Sidecar, at: Origin) -> Result<crate::model::RapierDef
         None => None,
         Some(p) => Some(p.parse().map_err(|msg: String| at.sidecar(format!("rapier.positions: {msg}")))?),
     };
-    Ok(crate::model::RapierDefaults { substeps: r.substeps, iterations: r.iterations, positions })
+    let stepping = match &r.stepping {
+        None => None,
+        Some(p) => Some(p.parse().map_err(|msg: String| at.sidecar(format!("rapier.stepping: {msg}")))?),
+    };
+    if stepping == Some(crate::rapier::Stepping::Rk4) && r.substeps.is_some_and(|n| n != 1) {
+        return Err(at.sidecar("rapier.substeps must be 1 with stepping = \"rk4\" (one substep per stage)".into()));
+    }
+    Ok(crate::model::RapierDefaults { substeps: r.substeps, iterations: r.iterations, positions, stepping })
 }
 
 /// The URDF's link tree: each link's parent joint, and MuJoCo's body order (world first, then

@@ -150,52 +150,114 @@ fn rkmk_rates(m: &Model, prev: &[f64], step: f64, v: &[f64], out: &mut [f64]) {
     }
 }
 
-fn rk4(m: &Model, d: &mut Data) {
-    // MuJoCo's tableau: each stage uses only the previous one (A is diagonal below the diagonal).
-    const A: [f64; 3] = [0.5, 0.5, 1.0];
-    const B: [f64; 4] = [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
-    let nv = m.nv;
-    let h = m.opt.timestep;
-    forward(m, d);
-    let mut s = std::mem::take(&mut d.scratch);
-    s.q0.copy_from_slice(&d.qpos);
-    s.v0.copy_from_slice(&d.qvel);
-    s.qk[0].copy_from_slice(&d.qpos);
-    s.vk[0].copy_from_slice(&d.qvel);
-    s.ak[0].copy_from_slice(&d.qacc);
-    // Stage 0 starts at q0: theta = 0, so its rates are its angular velocity (only a free
-    // joint's angular entries of the rates are read).
-    s.rk[0].copy_from_slice(&d.qvel);
-    for i in 1..4 {
-        let a = A[i - 1];
-        for k in 0..nv {
-            s.vk[i][k] = s.v0[k] + h * a * s.ak[i - 1][k];
+/// The buffers of one classic RK4 timestep over MuJoCo's state (MuJoCo's tableau, as
+/// mj_RungeKutta): the start state, each stage's state, acceleration and rotation rates. Any
+/// engine that can give the acceleration at a state steps with it: the MuJoCo engine by a
+/// forward pass per stage, the rapier engine by one rapier substep per stage.
+#[derive(Debug, Clone, Default)]
+pub struct Rk4Stages {
+    q0: Vec<f64>,
+    v0: Vec<f64>,
+    qk: [Vec<f64>; 4],
+    vk: [Vec<f64>; 4],
+    ak: [Vec<f64>; 4],
+    /// The stages' rotation rates in the exponential's coordinates (free joints; RKMK).
+    rk: [Vec<f64>; 4],
+}
+
+impl Rk4Stages {
+    pub fn new(m: &Model) -> Rk4Stages {
+        let (z, nq, nv) = (|n: usize| vec![0.0; n], m.nq, m.nv);
+        Rk4Stages {
+            q0: z(nq),
+            v0: z(nv),
+            qk: [z(nq), z(nq), z(nq), z(nq)],
+            vk: [z(nv), z(nv), z(nv), z(nv)],
+            ak: [z(nv), z(nv), z(nv), z(nv)],
+            rk: [z(nv), z(nv), z(nv), z(nv)],
         }
-        rk_positions(m, &s.q0, &[&s.vk[i - 1]], &[&s.rk[i - 1]], &[a], h, false, &mut s.qk[i]);
-        let (done, rest) = s.rk.split_at_mut(i);
-        rkmk_rates(m, &done[i - 1], h * a, &s.vk[i], &mut rest[0]);
-        d.qpos.copy_from_slice(&s.qk[i]);
-        d.qvel.copy_from_slice(&s.vk[i]);
-        d.scratch = std::mem::take(&mut s);
+    }
+
+    /// The last stage's acceleration (where MuJoCo's next solve starts).
+    pub fn last_acceleration(&self) -> &[f64] {
+        &self.ak[3]
+    }
+
+    /// One timestep `h` from (qpos, qvel), written back into them: `acceleration(q, v, a)`
+    /// writes the acceleration at the state (q, v) into `a`, once per stage, stage 0 first
+    /// (at the start state itself). The start state is copied first, so the callback may
+    /// overwrite what `qpos` and `qvel` came from (MuJoCo's stages run in `Data` itself).
+    pub fn step(
+        &mut self,
+        m: &Model,
+        h: f64,
+        (qpos, qvel): (&[f64], &[f64]),
+        acceleration: impl FnMut(&[f64], &[f64], &mut [f64]),
+    ) {
+        self.q0.copy_from_slice(qpos);
+        self.v0.copy_from_slice(qvel);
+        self.stages(m, h, acceleration);
+    }
+
+    /// The four stages from the start state in `q0`, `v0`.
+    fn stages(&mut self, m: &Model, h: f64, mut acceleration: impl FnMut(&[f64], &[f64], &mut [f64])) {
+        // MuJoCo's tableau: each stage uses only the previous one (A is diagonal below the diagonal).
+        const A: [f64; 3] = [0.5, 0.5, 1.0];
+        let nv = m.nv;
+        let s = self;
+        s.qk[0].copy_from_slice(&s.q0);
+        s.vk[0].copy_from_slice(&s.v0);
+        acceleration(&s.qk[0], &s.vk[0], &mut s.ak[0]);
+        // Stage 0 starts at q0: theta = 0, so its rates are its angular velocity (only a free
+        // joint's angular entries of the rates are read).
+        s.rk[0].copy_from_slice(&s.v0);
+        for i in 1..4 {
+            let a = A[i - 1];
+            for k in 0..nv {
+                s.vk[i][k] = s.v0[k] + h * a * s.ak[i - 1][k];
+            }
+            rk_positions(m, &s.q0, &[&s.vk[i - 1]], &[&s.rk[i - 1]], &[a], h, false, &mut s.qk[i]);
+            let (done, rest) = s.rk.split_at_mut(i);
+            rkmk_rates(m, &done[i - 1], h * a, &s.vk[i], &mut rest[0]);
+            acceleration(&s.qk[i], &s.vk[i], &mut s.ak[i]);
+        }
+    }
+
+    /// The state at the end of the timestep `h` the last [`Rk4Stages::step`] took.
+    pub fn end_state(&self, m: &Model, h: f64, qpos: &mut [f64], qvel: &mut [f64]) {
+        const B: [f64; 4] = [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
+        let s = self;
+        for k in 0..m.nv {
+            let abar = B[0] * s.ak[0][k] + B[1] * s.ak[1][k] + B[2] * s.ak[2][k] + B[3] * s.ak[3][k];
+            qvel[k] = s.v0[k] + h * abar;
+        }
+        rk_positions(
+            m,
+            &s.q0,
+            &[&s.vk[0], &s.vk[1], &s.vk[2], &s.vk[3]],
+            &[&s.rk[0], &s.rk[1], &s.rk[2], &s.rk[3]],
+            &B,
+            h,
+            true,
+            qpos,
+        );
+    }
+}
+
+/// RK4 whose every stage is a full forward pass (collisions included) in `d` itself.
+fn rk4(m: &Model, d: &mut Data) {
+    let h = m.opt.timestep;
+    let mut stages = std::mem::take(&mut d.rk4);
+    stages.q0.copy_from_slice(&d.qpos);
+    stages.v0.copy_from_slice(&d.qvel);
+    stages.stages(m, h, |q, v, a| {
+        d.qpos.copy_from_slice(q);
+        d.qvel.copy_from_slice(v);
         forward(m, d);
-        s = std::mem::take(&mut d.scratch);
-        s.ak[i].copy_from_slice(&d.qacc);
-    }
-    for k in 0..nv {
-        let abar = B[0] * s.ak[0][k] + B[1] * s.ak[1][k] + B[2] * s.ak[2][k] + B[3] * s.ak[3][k];
-        d.qvel[k] = s.v0[k] + h * abar;
-    }
-    rk_positions(
-        m,
-        &s.q0,
-        &[&s.vk[0], &s.vk[1], &s.vk[2], &s.vk[3]],
-        &[&s.rk[0], &s.rk[1], &s.rk[2], &s.rk[3]],
-        &B,
-        h,
-        true,
-        &mut d.qpos,
-    );
+        a.copy_from_slice(&d.qacc);
+    });
+    stages.end_state(m, h, &mut d.qpos, &mut d.qvel);
     // mj_advance: the next step's solver starts from the last stage's acceleration.
-    d.qacc_warmstart.copy_from_slice(&s.ak[3]);
-    d.scratch = s;
+    d.qacc_warmstart.copy_from_slice(stages.last_acceleration());
+    d.rk4 = stages;
 }

@@ -302,10 +302,27 @@ impl RapierRobot {
                 }
             }
         }
-        for mi in self.multibody_indices() {
+        // The robot's links are one multibody (`multibody`); a set state runs every RK4 stage,
+        // so it allocates nothing.
+        if let Some(mi) = self.multibody {
             let mb = self.multibodies.get_multibody_mut(mi).expect("multibody");
             mb.forward_kinematics(&self.bodies, true);
             mb.update_rigid_bodies(&mut self.bodies, true);
+        }
+        self.sync_colliders();
+    }
+
+    /// Put every collider at its body's pose. rapier moves a body's colliders with it at the
+    /// end of its own steps and when the body's position is set through the body, not when the
+    /// multibody's kinematics writes a link's pose: without this, the next step's collision
+    /// detection would see the colliders where the last step left them (an RK4 stage from
+    /// another state met contacts 3 cm off).
+    fn sync_colliders(&mut self) {
+        for (_, c) in self.colliders.iter_mut() {
+            if let Some(parent) = c.parent() {
+                let pose = *self.bodies[parent].position() * *c.position_wrt_parent().expect("attached collider");
+                c.set_position(pose);
+            }
         }
     }
 

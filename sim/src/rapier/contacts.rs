@@ -62,9 +62,9 @@ mod tests {
 
     /// At rest on the floor, the contact forces [`RapierEngine::contact_forces`] reads from rapier's
     /// impulses carry the robot's weight: on average over 2 s after 3 s of settling, and step by
-    /// step (measured: within 1e-6 of it, every step within 5.1e-7 of the mean; with the pyramid
-    /// in rapier's fixed basis instead of MuJoCo's frame along the legs' capsules, Ant swayed
-    /// from step to step by 6%).
+    /// step (measured: within 1e-6 of it, every step within 7.5e-12 with RK4 stepping, 5.1e-7
+    /// on the substeps before; with the pyramid in rapier's fixed basis instead of MuJoCo's frame
+    /// along the legs' capsules, Ant swayed from step to step by 6%).
     #[test]
     fn contact_forces_carry_the_weight_at_rest() {
         let m = robot("ant");
@@ -115,7 +115,12 @@ mod count_tests {
             let m = robot(name);
             let mut d = crate::Data::new(&m);
             crate::mujoco::set_state(&m, &mut d, &m.qpos0.clone(), &vec![0.0; m.nv]).unwrap();
-            let options = EngineOptions { physics: Physics::Rapier, ..Default::default() };
+            // Substeps: after an RK4 step the narrow phase holds its last stage's contacts.
+            let options = EngineOptions {
+                physics: Physics::Rapier,
+                rapier_stepping: Some(crate::rapier::Stepping::Substeps),
+                ..Default::default()
+            };
             let mut engine = Engine::new(&m, options).expect("rapier engine");
             let mut ours = crate::Data::new(&m);
             let (mut same, mut states, mut total) = (0, 0, 0);

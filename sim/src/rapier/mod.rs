@@ -25,7 +25,8 @@
 //!
 //! One concern per file: [`bridge`] builds the multibody and its colliders, `softness` maps
 //! solref/solimp, `state` converts MuJoCo's qpos/qvel to rapier's and back, `step` applies the
-//! generalized forces and runs the pipeline, `contacts` reads `cfrc_ext` from the impulses.
+//! generalized forces and runs the pipeline, `rk4` steps MuJoCo's RK4 over one-substep stages
+//! ([`Stepping::Rk4`]), `contacts` reads `cfrc_ext` from the impulses.
 
 use crate::model::{JointKind, Model};
 use crate::SimError;
@@ -34,6 +35,7 @@ use rapier3d_f64::prelude::*;
 pub mod bridge;
 mod constraints;
 mod contacts;
+mod rk4;
 mod softness;
 mod state;
 mod step;
@@ -43,13 +45,19 @@ pub use constraints::{Constraints, Contacts, Limits};
 use softness::contact_softness;
 pub use softness::softness;
 
-/// Substeps per timestep: the model's own (its sidecar's `[rapier]` table, chosen per robot on
-/// the replay grid, docs/measurements.md), else those that bring rapier's Euler positions
+/// Substeps per timestep when stepping by substeps ([`Stepping::Substeps`]): the model's own
+/// (its sidecar's `[rapier]` table, chosen per robot on the replay grid, docs/measurements.md;
+/// 16 where the sidecar steps by RK4), else those that bring rapier's Euler positions
 /// closest to the model's integrator on the committed traces: MuJoCo's Euler with implicit
 /// damping is one implicit step, which one rapier substep (its damping implicit too) reproduces,
 /// and more substeps move towards the continuous solution and away from it; RK4 is near the
 /// continuous solution, which more substeps approach.
 pub fn default_substeps(model: &Model) -> usize {
+    if default_stepping(model) == Stepping::Rk4 {
+        // The sidecar's substeps are its RK4 stages'; stepping by substeps takes the
+        // integrator's default.
+        return 16;
+    }
     model.rapier.substeps.unwrap_or(match model.opt.integrator {
         crate::model::Integrator::Euler => 1,
         crate::model::Integrator::Rk4 => 16,
@@ -146,6 +154,26 @@ pub fn default_positions(model: &Model) -> Positions {
     model.rapier.positions.unwrap_or(Positions::Euler)
 }
 
+/// How a timestep advances: by rapier's substeps (velocities first order per substep, the
+/// positions as [`Positions`] says), or by MuJoCo's RK4 tableau with each of its four stages one
+/// rapier substep from the stage's state (`rk4`: the stage's velocity change is the constrained
+/// acceleration there, joint damping explicit as MuJoCo's RK4 has it). `None` in
+/// [`crate::EngineOptions`] takes [`default_stepping`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stepping {
+    /// `substeps` rapier substeps per timestep.
+    Substeps,
+    /// Four stages of one substep each, combined as MuJoCo's RK4.
+    Rk4,
+}
+
+named_choices!(Stepping, "stepping", { Substeps => "substeps", Rk4 => "rk4" });
+
+/// The stepping the model's sidecar names (its `[rapier]` table), else rapier's substeps.
+pub fn default_stepping(model: &Model) -> Stepping {
+    model.rapier.stepping.unwrap_or(Stepping::Substeps)
+}
+
 /// One robot in its own rapier world.
 pub struct RapierEngine {
     pub robot: RapierRobot,
@@ -168,6 +196,11 @@ pub struct RapierEngine {
     /// Whether the MuJoCo engine's constraint forces act instead of rapier's
     /// ([`Constraints::Mujoco`], a diagnostic).
     mujoco_constraints: bool,
+    /// How a timestep advances, and the RK4 step's buffers.
+    stepping: Stepping,
+    rk4: rk4::Rk4Buffers,
+    /// MuJoCo's kinematics at an RK4 stage's state, for the fluid's forces there (Swimmer).
+    fluid_data: Option<Box<crate::Data>>,
 }
 
 /// The geom pairs MuJoCo's collision would test ([`Model::pairs`]: contype/conaffinity, the
@@ -201,6 +234,9 @@ impl Clone for RapierEngine {
             pairs: self.pairs.clone(),
             collider_geom: self.collider_geom.clone(),
             mujoco_constraints: self.mujoco_constraints,
+            stepping: self.stepping,
+            rk4: self.rk4.clone(),
+            fluid_data: self.fluid_data.clone(),
         }
     }
 }
@@ -246,6 +282,40 @@ impl RapierEngine {
         }
     }
 
+    /// Advance each timestep as `stepping` says. RK4 needs one substep per stage (the engine
+    /// built with `substeps` = 1): each stage reads an acceleration at its state. Its joint
+    /// damping is an explicit force, so the multibody's own is set to zero (and back to the
+    /// model's for substeps).
+    pub fn set_stepping(&mut self, model: &Model, stepping: Stepping) -> Result<(), SimError> {
+        if stepping == Stepping::Rk4 && self.params.num_solver_iterations != 1 {
+            return Err(SimError::State(format!(
+                "rk4 stepping takes one rapier substep per stage, not {}",
+                self.params.num_solver_iterations
+            )));
+        }
+        self.stepping = stepping;
+        let ndofs = self.robot.try_multibody_mut().map_or(0, |mb| mb.ndofs());
+        self.rk4 = match stepping {
+            Stepping::Rk4 => rk4::Rk4Buffers::new(model, ndofs),
+            Stepping::Substeps => Default::default(),
+        };
+        if stepping == Stepping::Rk4 {
+            self.set_damping(Damping::Implicit);
+        }
+        let fluid = model.opt.density > 0.0 || model.opt.viscosity > 0.0;
+        self.fluid_data = (fluid && stepping == Stepping::Rk4).then(|| Box::new(crate::Data::new(model)));
+        let dof = self.robot.dof.clone();
+        if let Some(mb) = self.robot.try_multibody_mut() {
+            // The stages read velocity changes; the engine writes every stage's coordinates and
+            // runs the kinematics itself (vendor patch 0008).
+            mb.set_velocity_only_steps(stepping == Stepping::Rk4);
+            for (k, &r) in dof.iter().enumerate() {
+                mb.damping_mut()[r] = if stepping == Stepping::Rk4 { 0.0 } else { model.dof_damping[k] };
+            }
+        }
+        Ok(())
+    }
+
     /// One timestep of `d` on rapier's pipeline: the MuJoCo engine's kinematics and actuation
     /// give the poses and actuator forces the tasks read, MuJoCo's fluid forces (Swimmer) act on
     /// rapier's bodies as generalized forces computed at the step's start, and rapier's state
@@ -261,15 +331,35 @@ impl RapierEngine {
             crate::mujoco::dynamics::actuation(m, d);
         }
         self.qfrc_applied.copy_from_slice(&d.qfrc_applied);
-        if m.opt.density > 0.0 || m.opt.viscosity > 0.0 {
-            crate::mujoco::fluid::add_fluid_forces_to(m, d, &mut self.qfrc_applied);
-        }
         if self.mujoco_constraints {
             for (f, c) in self.qfrc_applied.iter_mut().zip(&d.qfrc_constraint) {
                 *f += c;
             }
         }
-        self.step(m, &d.ctrl);
+        let fluid = m.opt.density > 0.0 || m.opt.viscosity > 0.0;
+        match (fluid, self.fluid_data.take()) {
+            (true, Some(mut at)) if self.stepping == Stepping::Rk4 => {
+                // MuJoCo's RK4 takes the fluid's forces at each stage's state.
+                let base = std::mem::take(&mut self.qfrc_applied);
+                self.step_rk4(m, &d.ctrl, |q, v, f| {
+                    at.qpos.copy_from_slice(q);
+                    at.qvel.copy_from_slice(v);
+                    crate::kinematics::positions(m, &mut at);
+                    crate::kinematics::velocities(m, &mut at);
+                    f.copy_from_slice(&base);
+                    crate::mujoco::fluid::add_fluid_forces_to(m, &at, f);
+                });
+                self.qfrc_applied = base;
+                self.fluid_data = Some(at);
+            }
+            (_, at) => {
+                self.fluid_data = at;
+                if fluid {
+                    crate::mujoco::fluid::add_fluid_forces_to(m, d, &mut self.qfrc_applied);
+                }
+                self.step(m, &d.ctrl);
+            }
+        }
         self.state(m, &mut d.qpos, &mut d.qvel);
         d.time += m.opt.timestep;
     }
@@ -368,6 +458,9 @@ impl RapierEngine {
             qfrc_applied: vec![0.0; model.nv],
             collider_geom,
             mujoco_constraints: false,
+            stepping: Stepping::Substeps,
+            rk4: Default::default(),
+            fluid_data: None,
         };
         engine.set_coriolis(Coriolis::default());
         engine.set_mass_matrix(MassMatrix::default());
@@ -409,8 +502,13 @@ pub(crate) mod testing {
         (qpos, qvel)
     }
 
+    /// The engine of `m` as its defaults build it (its stepping, substeps and sweeps).
     pub(crate) fn engine(m: &Model) -> RapierEngine {
-        RapierEngine::new(m, default_substeps(m)).expect("rapier engine")
+        let stepping = default_stepping(m);
+        let substeps = if stepping == Stepping::Rk4 { 1 } else { default_substeps(m) };
+        let mut r = RapierEngine::new(m, substeps).expect("rapier engine");
+        r.set_stepping(m, stepping).expect("stepping");
+        r
     }
 
     /// The largest |a - b| over two equally long vectors.

@@ -14,6 +14,12 @@ impl RapierEngine {
 
     /// Set the state from MuJoCo's qpos and qvel.
     pub fn set_state(&mut self, model: &Model, qpos: &[f64], qvel: &[f64]) {
+        self.write_state(model, qpos, qvel);
+        self.rk4.set_start(qpos, qvel);
+    }
+
+    /// Put MuJoCo's qpos and qvel into the multibody.
+    pub(super) fn write_state(&mut self, model: &Model, qpos: &[f64], qvel: &[f64]) {
         self.robot.set_qpos(model, qpos);
         let mut root = None;
         for j in model.joints.iter().filter(|j| j.kind == JointKind::Free) {
@@ -110,5 +116,44 @@ mod tests {
                 err(&v, &qvel)
             );
         }
+    }
+
+    /// A state set on a world that has stepped elsewhere steps as from a new world: the
+    /// colliders follow the set state (`RapierRobot::sync_colliders`). Ant: a world stepped 40
+    /// timesteps in the air, then set to a state with a foot on the floor and stepped once,
+    /// against a new world set to it (measured 2.8e-17 in qpos, 0 in qvel; 3.8e-4 and 0.12
+    /// rad/s before the colliders followed, their contacts where the last step left them).
+    #[test]
+    fn a_set_state_moves_the_colliders() {
+        let m = robot("ant");
+        let mut d = crate::Data::new(&m);
+        let q0 = m.qpos0.clone();
+        crate::mujoco::set_state(&m, &mut d, &q0, &vec![0.0; m.nv]).expect("state");
+        for k in 0..150 {
+            d.ctrl.iter_mut().enumerate().for_each(|(i, c)| *c = 0.4 * (0.05 * k as f64 + i as f64).sin());
+            crate::mujoco::step(&m, &mut d);
+        }
+        crate::mujoco::forward(&m, &mut d);
+        assert!(!d.contacts.is_empty(), "a foot on the floor");
+        let ctrl = d.ctrl.clone();
+        let step_from = |r: &mut super::RapierEngine| {
+            r.set_state(&m, &d.qpos, &d.qvel);
+            r.step(&m, &ctrl);
+            let (mut q, mut v) = (d.qpos.clone(), d.qvel.clone());
+            r.state(&m, &mut q, &mut v);
+            (q, v)
+        };
+        let mut used = engine(&m);
+        let (qpos, qvel) = airborne_state(&m);
+        used.set_state(&m, &qpos, &qvel);
+        for _ in 0..40 {
+            used.step(&m, &ctrl);
+        }
+        let (q_used, v_used) = step_from(&mut used);
+        let (q_new, v_new) = step_from(&mut engine(&m));
+        let err = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        let (dq, dv) = (err(&q_used, &q_new), err(&v_used, &v_new));
+        eprintln!("a stepped world set to a state: qpos {dq:.1e}, qvel {dv:.1e} from a new world's step");
+        assert!(dq < 1e-12 && dv < 1e-10, "qpos {dq:e}, qvel {dv:e}");
     }
 }

@@ -1,16 +1,32 @@
 //! One timestep on rapier: MuJoCo's generalized forces (gear motors, springs, `qfrc_applied`)
 //! as wrench pairs on the bodies, then rapier's substepped pipeline.
 
-use super::RapierEngine;
+use super::{RapierEngine, Stepping};
 use crate::model::{JointKind, Model};
 use nalgebra::Vector3;
 use rapier3d_f64::prelude::*;
 
 impl RapierEngine {
-    /// One timestep with controls `ctrl`.
+    /// One timestep with controls `ctrl` (and the stored `qfrc_applied`), as the engine's
+    /// [`Stepping`] says.
     pub fn step(&mut self, model: &Model, ctrl: &[f64]) {
-        self.generalized_forces(model, ctrl);
-        self.apply_forces(model);
+        match self.stepping {
+            Stepping::Substeps => {
+                self.force.copy_from_slice(&self.qfrc_applied);
+                self.add_actuation_and_springs(model, ctrl);
+                self.apply_forces(model);
+                self.run_pipeline();
+            }
+            Stepping::Rk4 => {
+                let applied = std::mem::take(&mut self.qfrc_applied);
+                self.step_rk4(model, ctrl, |_, _, f| f.copy_from_slice(&applied));
+                self.qfrc_applied = applied;
+            }
+        }
+    }
+
+    /// rapier's pipeline over one timestep, its substeps included, from the forces applied.
+    pub(super) fn run_pipeline(&mut self) {
         self.pipeline.step(
             self.gravity,
             &self.params,
@@ -28,9 +44,8 @@ impl RapierEngine {
         );
     }
 
-    /// Actuator forces gear * clamp(ctrl), joint springs and `qfrc_applied` on each dof.
-    fn generalized_forces(&mut self, model: &Model, ctrl: &[f64]) {
-        self.force.copy_from_slice(&self.qfrc_applied);
+    /// Actuator forces gear * clamp(ctrl) and joint springs, added to each dof's `force`.
+    pub(super) fn add_actuation_and_springs(&mut self, model: &Model, ctrl: &[f64]) {
         for (a, &u) in model.actuators.iter().zip(ctrl) {
             let u = if a.ctrllimited { u.clamp(a.ctrlrange[0], a.ctrlrange[1]) } else { u };
             self.force[a.dof] += a.gear * u;
@@ -46,7 +61,7 @@ impl RapierEngine {
 
     /// The dofs' generalized forces as wrench pairs on the bodies (reset every step: rapier's user
     /// forces persist).
-    fn apply_forces(&mut self, model: &Model) {
+    pub(super) fn apply_forces(&mut self, model: &Model) {
         for &b in &self.robot.link_body {
             self.robot.bodies[b].reset_forces(false);
             self.robot.bodies[b].reset_torques(false);
@@ -102,6 +117,8 @@ mod tests {
     /// has its centre of mass off its frame: with rapier's free root at the frame instead of the
     /// centre of mass, the centre of mass wanders off its line by orders of magnitude more than
     /// with the root at the centre of mass (docs/measurements.md, "The rapier engine's settings").
+    /// With RK4 stepping the wander over 100 steps is the MuJoCo engine's own RK4 error (measured
+    /// 6.5e-7 m for both, the two centres of mass 4.5e-12 m apart).
     #[test]
     fn free_flight_keeps_the_centre_of_mass_on_a_line() {
         let mut m = robot("humanoid");
@@ -130,7 +147,26 @@ mod tests {
             let predicted = c0 + velocity * (n as f64 * m.opt.timestep);
             worst = worst.max((com(&mut d, &q) - predicted).norm());
         }
+        // The MuJoCo engine's own wander from the same start, for scale.
+        let mut md = crate::Data::new(&m);
+        crate::mujoco::set_state(&m, &mut md, &qpos, &qvel).expect("state");
+        let mut dd = crate::Data::new(&m);
+        let mut mujoco_worst: f64 = 0.0;
+        let mut gap: f64 = 0.0;
+        r.set_state(&m, &qpos, &qvel);
+        for n in 1..=100 {
+            crate::mujoco::step(&m, &mut md);
+            r.step(&m, &vec![0.0; m.nu()]);
+            r.state(&m, &mut q, &mut v);
+            let mq = md.qpos.clone();
+            let cm = com(&mut dd, &mq);
+            let predicted = c0 + velocity * (n as f64 * m.opt.timestep);
+            mujoco_worst = mujoco_worst.max((cm - predicted).norm());
+            gap = gap.max((com(&mut d, &q) - cm).norm());
+        }
+        eprintln!("centre of mass off its line: rapier {worst:.2e} m, the MuJoCo engine {mujoco_worst:.2e} m, {gap:.2e} m apart");
         assert!(worst < 1e-4, "centre of mass off its line by {worst:e} m");
+        assert!(gap < 1e-9, "rapier's centre of mass {gap:e} m from the MuJoCo engine's");
     }
 
     /// With the velocity-product forces explicit ([`Coriolis::Explicit`], vendor patch 0001) one
