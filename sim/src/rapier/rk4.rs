@@ -125,9 +125,11 @@ mod tests {
     /// contacts, limits, damping and a free root: each robot let fall onto the floor under
     /// moving controls by the MuJoCo engine (RK4), then one stage at 100 sweeps. Measured
     /// (relative to the largest |qacc|): Hopper 1.4e-10, Walker2d 4.7e-10, Ant 1.1e-11,
-    /// HalfCheetah 6.4e-11, asserted at 1e-7; Humanoid 8.4e-4, asserted at 2e-3: its state has
-    /// a self-contact (right foot on the butt, frictionless, two links of one multibody) beside
-    /// a foot on the floor, and that row is not yet MuJoCo's (issue 44: to find). With one sweep
+    /// HalfCheetah 6.4e-11, asserted at 1e-7; Humanoid 8.4e-4, asserted at 2e-3: its sphere foot
+    /// on the floor takes a pyramid whose edge forces sum to 272.63 N against MuJoCo's 272.55
+    /// (the capsule feet of the others match; a self-contact beside it is inactive in both, and
+    /// the pyramid's frame set to MuJoCo's `mju_makeFrame` rule moved nothing: issue 44, to
+    /// find). With one sweep
     /// the rows are far from converged (Walker2d's one contact aside: 2e-2 to 0.75).
     #[test]
     fn a_stage_is_mujocos_forward_acceleration() {
