@@ -20,9 +20,10 @@ from common import ROBOT_FILES, make, version_text as versions
 
 JNT = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
 
-# How the rapier engine steps each robot (substeps per timestep, position integration): not
-# MuJoCo's, but chosen per robot on the replay grid of the committed traces (docs/measurements.md,
-# 2026-12-24, "rapier substeps and positions"), and kept here so a regenerated sidecar keeps it.
+# How the rapier engine steps each robot (stepping, substeps per timestep, sweeps, position
+# integration): not MuJoCo's, but chosen per robot on the replay grids of the committed traces
+# (docs/measurements.md, 2026-12-24, "rapier substeps and positions" and, for RK4 stepping, the
+# seventh session), and kept here so a regenerated sidecar keeps it.
 RAPIER = {  # stepping, substeps, sweeps per substep, positions (None: not used by RK4 stepping)
     "hopper": ("substeps", 4, 4, "trapezoid"), "half_cheetah": ("substeps", 1, 100, "euler"),
     "walker2d": ("rk4", 1, 10, None), "walker2d_v5": ("rk4", 1, 10, None),
