@@ -260,4 +260,13 @@ fn sidecar_rapier_table_is_read_and_checked() {
     assert!(e.contains("rapier.positions") && e.contains("rk4"), "{e}");
     let e = sim::compile::urdf_str(&urdf, &side("[rapier]\nsubstep = 2"), "test").unwrap_err().to_string();
     assert!(e.contains("substep"), "{e}");
+    let m = sim::compile::urdf_str(&urdf, &side("[rapier]\nstepping = \"rk4\"\nsubsteps = 1"), "test").unwrap();
+    assert_eq!(sim::rapier::default_stepping(&m), sim::Stepping::Rk4);
+    assert_eq!(sim::rapier::default_substeps(&m), 16, "substeps, when asked for, take RK4's default");
+    let e = sim::compile::urdf_str(&urdf, &side("[rapier]\nstepping = \"rk4\"\nsubsteps = 4"), "test")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("rapier.substeps") && e.contains("rk4"), "{e}");
+    let e = sim::compile::urdf_str(&urdf, &side("[rapier]\nstepping = \"heun\""), "test").unwrap_err().to_string();
+    assert!(e.contains("rapier.stepping") && e.contains("heun"), "{e}");
 }
