@@ -45,7 +45,9 @@
 //! were generated then; the upstream cases say `"rapier_stepping": "substeps"`, three cases
 //! (`SUBSTEPPED`) and Humanoid's dense one give the earlier defaults' substeps and sweeps, and
 //! all of them keep their hashes (a set state now also moves the colliders, which changed no
-//! hash: the engine builds its world anew at a set state).
+//! hash: the engine builds its world anew at a set state). Ant's and Humanoid's were generated
+//! again when an RK4 step's first stage began from the world as it stands instead of writing the
+//! same state into it again (the free root's conversion in and out rounds in the last bit).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -259,10 +261,10 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("Swimmer-v5", r#"{"physics": "rapier"}"#, 0x8144514a0ffa3b1d),
     ("HalfCheetah-v4", r#"{"physics": "rapier"}"#, 0x16b3d5ea600449ff),
     ("HalfCheetah-v5", r#"{"physics": "rapier"}"#, 0x212ee349c4df7c65),
-    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x902e17efb1f6765c),
-    ("Ant-v5", r#"{"physics": "rapier"}"#, 0xd1f55d46fcaa6c9e),
-    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0xe6a66ff4aa723bac),
-    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0xbaa57c8daf86ee5b),
+    ("Ant-v4", r#"{"physics": "rapier"}"#, 0x91ce2b0588bd5001),
+    ("Ant-v5", r#"{"physics": "rapier"}"#, 0x4af59561c14ba83b),
+    ("Humanoid-v4", r#"{"physics": "rapier"}"#, 0xfdcffd6349b0bd94),
+    ("Humanoid-v5", r#"{"physics": "rapier"}"#, 0x86d09c2a836f3de9),
     ("Hopper-v4", r#"{"physics": "rapier", "rapier_mass_matrix": "dense"}"#, 0xbb0114bbcdd80db5),
     (
         "Humanoid-v4",

@@ -123,7 +123,7 @@ impl Engine {
 }
 
 /// The rapier world of `model` as `options` say.
-fn rapier_world(model: &Model, options: &EngineOptions) -> Result<RapierEngine, SimError> {
+pub(crate) fn rapier_world(model: &Model, options: &EngineOptions) -> Result<RapierEngine, SimError> {
     let stepping = options.rapier_stepping.unwrap_or_else(|| default_stepping(model));
     if let (Stepping::Rk4, Some(n @ 2..)) = (stepping, options.rapier_substeps) {
         return Err(SimError::State(format!(

@@ -47,21 +47,21 @@ pub use softness::softness;
 
 /// Substeps per timestep when stepping by substeps ([`Stepping::Substeps`]): the model's own
 /// (its sidecar's `[rapier]` table, chosen per robot on the replay grid, docs/measurements.md;
-/// 16 where the sidecar steps by RK4), else those that bring rapier's Euler positions
+/// not where the sidecar steps by RK4), else those that bring rapier's Euler positions
 /// closest to the model's integrator on the committed traces: MuJoCo's Euler with implicit
 /// damping is one implicit step, which one rapier substep (its damping implicit too) reproduces,
 /// and more substeps move towards the continuous solution and away from it; RK4 is near the
 /// continuous solution, which more substeps approach.
 pub fn default_substeps(model: &Model) -> usize {
-    if default_stepping(model) == Stepping::Rk4 {
-        // The sidecar's substeps are its RK4 stages'; stepping by substeps takes the
-        // integrator's default.
-        return 16;
-    }
-    model.rapier.substeps.unwrap_or(match model.opt.integrator {
+    let by_integrator = match model.opt.integrator {
         crate::model::Integrator::Euler => 1,
         crate::model::Integrator::Rk4 => 16,
-    })
+    };
+    match default_stepping(model) {
+        // The sidecar's substeps are then its RK4 stages'.
+        Stepping::Rk4 => by_integrator,
+        Stepping::Substeps => model.rapier.substeps.unwrap_or(by_integrator),
+    }
 }
 
 /// Gauss-Seidel sweeps over the constraints per substep: the model's own (its sidecar's
@@ -304,12 +304,12 @@ impl RapierEngine {
         }
         let fluid = model.opt.density > 0.0 || model.opt.viscosity > 0.0;
         self.fluid_data = (fluid && stepping == Stepping::Rk4).then(|| Box::new(crate::Data::new(model)));
-        let dof = self.robot.dof.clone();
-        if let Some(mb) = self.robot.try_multibody_mut() {
+        let robot = &mut self.robot;
+        if let Some(mb) = robot.multibody.and_then(|i| robot.multibodies.get_multibody_mut(i)) {
             // The stages read velocity changes; the engine writes every stage's coordinates and
             // runs the kinematics itself (vendor patch 0008).
             mb.set_velocity_only_steps(stepping == Stepping::Rk4);
-            for (k, &r) in dof.iter().enumerate() {
+            for (k, &r) in robot.dof.iter().enumerate() {
                 mb.damping_mut()[r] = if stepping == Stepping::Rk4 { 0.0 } else { model.dof_damping[k] };
             }
         }
@@ -336,29 +336,25 @@ impl RapierEngine {
                 *f += c;
             }
         }
-        let fluid = m.opt.density > 0.0 || m.opt.viscosity > 0.0;
-        match (fluid, self.fluid_data.take()) {
-            (true, Some(mut at)) if self.stepping == Stepping::Rk4 => {
-                // MuJoCo's RK4 takes the fluid's forces at each stage's state.
-                let base = std::mem::take(&mut self.qfrc_applied);
-                self.step_rk4(m, &d.ctrl, |q, v, f| {
-                    at.qpos.copy_from_slice(q);
-                    at.qvel.copy_from_slice(v);
-                    crate::kinematics::positions(m, &mut at);
-                    crate::kinematics::velocities(m, &mut at);
-                    f.copy_from_slice(&base);
-                    crate::mujoco::fluid::add_fluid_forces_to(m, &at, f);
-                });
-                self.qfrc_applied = base;
-                self.fluid_data = Some(at);
+        if let Some(mut at) = self.fluid_data.take() {
+            // RK4 stepping with a fluid (`set_stepping` keeps `fluid_data` for exactly that):
+            // MuJoCo's RK4 takes the fluid's forces at each stage's state.
+            let base = std::mem::take(&mut self.qfrc_applied);
+            self.step_rk4(m, &d.ctrl, |q, v, f| {
+                at.qpos.copy_from_slice(q);
+                at.qvel.copy_from_slice(v);
+                crate::kinematics::positions(m, &mut at);
+                crate::kinematics::velocities(m, &mut at);
+                f.copy_from_slice(&base);
+                crate::mujoco::fluid::add_fluid_forces_to(m, &at, f);
+            });
+            self.qfrc_applied = base;
+            self.fluid_data = Some(at);
+        } else {
+            if m.opt.density > 0.0 || m.opt.viscosity > 0.0 {
+                crate::mujoco::fluid::add_fluid_forces_to(m, d, &mut self.qfrc_applied);
             }
-            (_, at) => {
-                self.fluid_data = at;
-                if fluid {
-                    crate::mujoco::fluid::add_fluid_forces_to(m, d, &mut self.qfrc_applied);
-                }
-                self.step(m, &d.ctrl);
-            }
+            self.step(m, &d.ctrl);
         }
         self.state(m, &mut d.qpos, &mut d.qvel);
         d.time += m.opt.timestep;
@@ -502,13 +498,10 @@ pub(crate) mod testing {
         (qpos, qvel)
     }
 
-    /// The engine of `m` as its defaults build it (its stepping, substeps and sweeps).
+    /// The engine of `m` as an env builds it by default (its stepping, substeps and sweeps).
     pub(crate) fn engine(m: &Model) -> RapierEngine {
-        let stepping = default_stepping(m);
-        let substeps = if stepping == Stepping::Rk4 { 1 } else { default_substeps(m) };
-        let mut r = RapierEngine::new(m, substeps).expect("rapier engine");
-        r.set_stepping(m, stepping).expect("stepping");
-        r
+        let options = crate::EngineOptions { physics: crate::Physics::Rapier, ..Default::default() };
+        crate::engine::rapier_world(m, &options).expect("rapier engine")
     }
 
     /// The largest |a - b| over two equally long vectors.

@@ -13,7 +13,7 @@
 use super::{RapierEngine, Stepping};
 use crate::model::{JointKind, Model};
 use crate::mujoco::integrate::Rk4Stages;
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 
 /// The buffers of the engine's RK4 step, kept between steps (the step allocates nothing).
 #[derive(Clone, Default)]
@@ -62,7 +62,14 @@ impl RapierEngine {
         let mut b = std::mem::take(&mut self.rk4);
         self.state(model, &mut b.qpos, &mut b.qvel);
         let Rk4Buffers { stages, qpos, qvel, rapier_vel, applied: f } = &mut b;
+        // Stage 0 is the step's start, the world's state already (read just above): only the
+        // later stages write theirs.
+        let mut stage = 0;
         stages.step(model, model.opt.timestep, (qpos, qvel), |q, v, a| {
+            if stage > 0 {
+                self.write_state(model, q, v);
+            }
+            stage += 1;
             applied(q, v, f);
             self.stage_acceleration(model, ctrl, (q, v), f, rapier_vel, a);
         });
@@ -72,7 +79,7 @@ impl RapierEngine {
     }
 
     /// MuJoCo's acceleration `qacc` at the state (q, v) with controls `ctrl` and further forces
-    /// `applied`: one rapier substep from the state.
+    /// `applied`: one rapier substep from the state, which the world holds already.
     fn stage_acceleration(
         &mut self,
         model: &Model,
@@ -82,7 +89,6 @@ impl RapierEngine {
         rapier_vel: &mut [f64],
         qacc: &mut [f64],
     ) {
-        self.write_state(model, q, v);
         // MuJoCo's joint damping at the stage's velocities: its RK4 takes it explicitly, and
         // the multibody's own damping is off.
         for k in 0..model.nv {
@@ -103,9 +109,9 @@ impl RapierEngine {
             // axes. Differentiated at the stage's state: v_o = v_c - w x r with r = R c moving
             // as w x r, and R^T w, whose derivative is R^T dw/dt (w x w = 0).
             let (a, d) = (j.qpos_adr, j.dof_adr);
-            let rot = UnitQuaternion::from_quaternion(Quaternion::new(q[a + 3], q[a + 4], q[a + 5], q[a + 6]));
+            let rot = Self::root_rotation(q, a);
             let w = rot * Vector3::new(v[d + 3], v[d + 4], v[d + 5]);
-            let r = rot * self.robot.frame_shift[j.link];
+            let r = self.root_com_offset(j.link, &rot);
             let a_com = Vector3::new(qacc[d], qacc[d + 1], qacc[d + 2]);
             let alpha = Vector3::new(qacc[d + 3], qacc[d + 4], qacc[d + 5]);
             let a_origin = a_com - alpha.cross(&r) - w.cross(&w.cross(&r));
@@ -156,6 +162,7 @@ mod tests {
                 r.set_stepping(&m, Stepping::Rk4).expect("rk4");
                 r.set_iterations(sweeps);
                 let (mut rapier_vel, mut a) = (vec![0.0; r.robot.multibody().ndofs()], vec![0.0; m.nv]);
+                r.write_state(&m, &q, &v);
                 r.stage_acceleration(&m, &ctrl, (&q, &v), &vec![0.0; m.nv], &mut rapier_vel, &mut a);
                 max_difference(&a, &d.qacc) / scale
             };

@@ -7,8 +7,13 @@ use crate::model::{JointKind, Model};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 impl RapierEngine {
+    /// The free root's rotation in `qpos` (its quaternion at `adr + 3`).
+    pub(super) fn root_rotation(qpos: &[f64], adr: usize) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_quaternion(Quaternion::new(qpos[adr + 3], qpos[adr + 4], qpos[adr + 5], qpos[adr + 6]))
+    }
+
     /// The free root's centre-of-mass offset from its origin, world axes, at rotation `rot`.
-    fn root_com_offset(&self, link: usize, rot: &UnitQuaternion<f64>) -> Vector3<f64> {
+    pub(super) fn root_com_offset(&self, link: usize, rot: &UnitQuaternion<f64>) -> Vector3<f64> {
         rot * self.robot.frame_shift[link]
     }
 
@@ -24,8 +29,7 @@ impl RapierEngine {
         let mut root = None;
         for j in model.joints.iter().filter(|j| j.kind == JointKind::Free) {
             let (a, v) = (j.qpos_adr, j.dof_adr);
-            let rot =
-                UnitQuaternion::from_quaternion(Quaternion::new(qpos[a + 3], qpos[a + 4], qpos[a + 5], qpos[a + 6]));
+            let rot = Self::root_rotation(qpos, a);
             let w_world = rot * Vector3::new(qvel[v + 3], qvel[v + 4], qvel[v + 5]);
             let v_com =
                 Vector3::new(qvel[v], qvel[v + 1], qvel[v + 2]) + w_world.cross(&self.root_com_offset(j.link, &rot));
